@@ -174,6 +174,10 @@ def configure_iterative_solver(prefix: str, problem) -> None:  # noqa: ANN001
 
 _COUNTER = [0]
 
+#: Newton iteration from which stagnation and 2-cycles are judged (needs 4 values and one
+#: before them).
+_CYCLE_START = 8
+
 
 def _weak(method):  # noqa: ANN001, ANN202
     """A callback calling a bound method through a weak reference to its object."""
@@ -311,7 +315,7 @@ class NewtonSolver:
         if scaled > self.options.divergence_factor * max(h[0], 1.0):
             self._reason = "diverged"
             return R.DIVERGED_DTOL
-        if self.options.detect_cycles and it >= 8:
+        if self.options.detect_cycles and it >= _CYCLE_START:
             recent, before = min(h[-4:]), min(h[:-4])
             if recent > 0.5 * before:
                 # No progress in 4 iterations. With full Newton steps this is a 2-cycle (the
