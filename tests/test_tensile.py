@@ -232,3 +232,40 @@ def test_resume_extends_a_finished_run_to_a_larger_strain(tmp_path):
     assert len(short) == 3 and len(longer) == len(ref) == 4
     for a, b in zip(longer, ref):
         assert a["stress_MPa"] == pytest.approx(b["stress_MPa"], rel=1e-10, abs=1e-300)
+
+
+def test_resume_extends_an_unfinished_run_from_an_old_checkpoint(tmp_path):
+    """A checkpoint without the schedule-free fingerprint (older versions), killed mid-run,
+    resumes with a larger maximum strain: the run's own maximum strain comes from meta.json."""
+
+    class Kill(Exception):
+        pass
+
+    def kill(lam, counters):
+        if lam > 0.06:
+            raise Kill
+
+    net = small_network(cells=3)
+    base = dict(record_every=0.05, probes=ProbeOptions(count=0), fields=False)
+    with pytest.raises(Kill):
+        TensileTest(net, TensileOptions(max_strain=0.1, **base), comm=MPI.COMM_SELF).run(tmp_path / "a",
+                                                                                         progress=kill)
+    ckpt = tmp_path / "a" / "checkpoint.npz"
+    data = dict(np.load(ckpt))
+    meta = json.loads(str(data["meta"]))
+    assert [r["strain"] for r in meta["rows"]] == pytest.approx([0.0, 0.05])
+    del meta["fingerprint2"]
+    data["meta"] = np.array(json.dumps(meta))
+    np.savez(ckpt, **data)
+    longer = TensileTest(net, TensileOptions(max_strain=0.15, **base), comm=MPI.COMM_SELF).run(tmp_path / "a",
+                                                                                              resume=True)
+    ref = TensileTest(net, TensileOptions(max_strain=0.15, **base), comm=MPI.COMM_SELF).run(tmp_path / "b")
+    assert len(longer) == len(ref) == 4
+    for a, b in zip(longer, ref):
+        assert a["stress_MPa"] == pytest.approx(b["stress_MPa"], rel=1e-8, abs=1e-300)
+    # another network's old checkpoint is still refused
+    from fenics_fibers.errors import InputError
+
+    with pytest.raises(InputError, match="another network"):
+        TensileTest(small_network(cells=3, seed=99), TensileOptions(max_strain=0.2, **base),
+                    comm=MPI.COMM_SELF).run(tmp_path / "a", resume=True)

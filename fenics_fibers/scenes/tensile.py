@@ -346,8 +346,15 @@ class TensileTest:
                            "coords": hashlib.sha256(self.network.nodes.tobytes()).hexdigest()}, sort_keys=True)
         return hashlib.sha256(data.encode()).hexdigest()[:16]
 
-    def _compatible(self, meta: dict) -> bool:
-        """Same network and options; a longer strain schedule may extend a finished run."""
+    def _compatible(self, meta: dict, previous_max_strain: float | None = None) -> bool:
+        """Same network and options; a longer strain schedule may extend a run.
+
+        Args:
+            meta: The checkpoint's metadata.
+            previous_max_strain: The maximum strain the run was started with (from its
+                meta.json), needed only for checkpoints older than the schedule-free
+                fingerprint.
+        """
         if meta["fingerprint"] == self._fingerprint():
             return True
         done = [float(r["strain"]) for r in meta["rows"]]
@@ -356,11 +363,12 @@ class TensileTest:
         if "fingerprint2" in meta:
             return meta["fingerprint2"] == self._fingerprint(schedule=False)
         # checkpoints written before the schedule-free fingerprint: the old schedule ended
-        # at the last recorded strain
-        if done:
-            old = replace(self.options, max_strain=done[-1], strains=None)
-            return meta["fingerprint"] == self._fingerprint(old)
-        return False
+        # at the last recorded strain (a finished run) or at the run's own maximum strain
+        candidates = [done[-1]] if done else []
+        if previous_max_strain is not None:
+            candidates.append(float(previous_max_strain))
+        return any(meta["fingerprint"] == self._fingerprint(replace(self.options, max_strain=m, strains=None))
+                   for m in candidates)
 
     def _save(self, out: ResultFolder, next_index: int) -> None:
         state = gather_state(self.problem)
@@ -383,7 +391,11 @@ class TensileTest:
     def _load(self, out: ResultFolder) -> int:
         data = out.load_npz("checkpoint.npz")
         meta = json.loads(str(data["meta"]))
-        if not self._compatible(meta):
+        try:
+            previous = out.read_json("meta.json").get("options", {}).get("max_strain")
+        except (OSError, ValueError):
+            previous = None
+        if not self._compatible(meta, previous):
             raise InputError("the checkpoint was written for another network or other options; "
                              "run without --resume into a new folder", file=out.file("checkpoint.npz"),
                              field="fingerprint", value=meta["fingerprint"])
