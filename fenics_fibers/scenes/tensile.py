@@ -412,6 +412,10 @@ class TensileTest:
         self.timings = meta["timings"]
         self._fields = [tuple(f) for f in meta["fields"]]
         self.continuation.snaps = [SnapEvent(**sn) for sn in meta["snaps"]]
+        if "fingerprint2" not in meta:
+            # upgrade an older checkpoint at once: a later resume must not depend on the
+            # old schedule, which meta.json stops recording as soon as this run rewrites it
+            self._save(out, int(meta["next_index"]))
         return int(meta["next_index"])
 
     # -------------------------------------------------------------------- run

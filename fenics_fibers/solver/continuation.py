@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable, Sequence
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -324,6 +324,22 @@ class Continuation:
         fn, mn = p.residual_norms(p.b)
         self._record(StepRecord(self.counters["steps"], lam_from, lam_to, "descent", res.converged, res.iterations,
                                 res.reason, fn, mn, res.time, res.factorizations, res.energy_start, res.energy_end))
+        snap_method = "descent"
+        if not res.converged and self.descent.method == "inertia" and res.reason in ("stagnation", "max_iterations",
+                                                                                      "line_search"):
+            # a long slide along a floppy mode, where the shifted Newton steps only find
+            # round-off decreases: Levenberg-Marquardt (damped, gradient-like steps) goes on
+            # from the lower-energy state the inertia descent reached (measured on the paper
+            # network, z = 3.7, d = 300 nm at 45.9 % strain: inertia stuck, LM converged)
+            lm = energy_descent(p, replace(self.descent, method="lm"), self.newton,
+                                tolerances=self.solver.tolerances)
+            self.counters["factorizations"] += lm.factorizations
+            fn, mn = p.residual_norms(p.b)
+            self._record(StepRecord(self.counters["steps"], lam_from, lam_to, "descent (lm)", lm.converged,
+                                    lm.iterations, lm.reason, fn, mn, lm.time, lm.factorizations, lm.energy_start,
+                                    lm.energy_end))
+            res = replace(lm, iterations=res.iterations + lm.iterations, energy_start=res.energy_start)
+            snap_method = "descent + lm"
         if not res.converged:
             return False
         ok = self._newton(lam_from, lam_to, tight=True)
@@ -333,7 +349,7 @@ class Continuation:
                 released = u_start + 0.5 * (q_start + q_end) * (lam_to - lam_from) - p.system.total_energy()
             else:  # load control: drop of the total potential at the new load
                 released = pi_start - p.potential_energy()
-            self.snaps.append(SnapEvent(lam_from, lam_to, released, res.iterations, "descent"))
+            self.snaps.append(SnapEvent(lam_from, lam_to, released, res.iterations, snap_method))
         return ok
 
     def _ensure_stable(self, lam: float) -> None:
@@ -395,6 +411,7 @@ class Continuation:
                     "these supports (a free rigid-body motion or a floppy mode); add supports, or use a beam "
                     "model instead of truss", step=self.counters["steps"], load=lam)
             method_cycle = self._last_reason in ("two_cycle", "stagnation")
+            snapped = False
             # in a cascade of snaps, the next 2-cycle goes to the fallback at once
             if not ok and o.fallback == "descent" and (
                     (method_cycle and (cycle_cuts >= o.cycle_cuts or streak > 0)) or step <= o.min_step * 1.0001):
@@ -407,6 +424,7 @@ class Continuation:
                     ok = self._fallback(lam, lam_to, start)
                 fallbacks_here += 1
                 cycle_cuts = 0
+                snapped = ok
                 if ok:
                     streak = 2
                     # the next step jumps further: a cascade is passed in fewer descents
@@ -414,8 +432,12 @@ class Continuation:
                 if not ok and fallbacks_here > o.max_fallbacks:
                     break
             if ok:
-                self._last_increment = p.system.w.x.array - start.w
-                self._last_dlam = lam_to - lam
+                # secant predictor: the increment of the last smooth step; a snap's jump is
+                # not part of the path's slope (extrapolated, it would replay the jump,
+                # scaled by the step ratio, into the next step's start)
+                if not snapped:
+                    self._last_increment = p.system.w.x.array - start.w
+                    self._last_dlam = lam_to - lam
                 self._rate = None
                 lam = lam_to
                 self.counters["steps"] += 1

@@ -80,7 +80,9 @@ class DescentResult:
         energy_start: Potential at the start (uN um).
         energy_end: Potential at the end (uN um).
         negative_eigenvalues: Negative pivots of K at the end (-1 if not checked).
-        reason: ``converged``, ``max_iterations``, ``saddle`` or ``linear_solver``.
+        reason: ``converged``, ``max_iterations``, ``saddle``, ``stagnation`` (inertia
+            descent: no energy decrease beyond round-off), ``line_search`` or
+            ``linear_solver``.
         time: Wall time (s).
         factorizations: Factorisations done.
     """
@@ -98,6 +100,11 @@ class DescentResult:
 
 
 _DEBUG = False
+
+#: The inertia descent stops (``stagnation``) when ``STAGNATION_WINDOW`` accepted steps
+#: together lower the energy by less than ``STAGNATION_DROP`` of its magnitude.
+STAGNATION_WINDOW = 10
+STAGNATION_DROP = 1e-9
 
 
 def _dot(a: PETSc.Vec, b: PETSc.Vec) -> float:
@@ -262,6 +269,7 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
     neg = -1
     reason = "max_iterations"
     history = [scaled]
+    energies = [energy]
     perturbed = 0
     while it < o.max_iterations:
         it += 1
@@ -349,6 +357,13 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
         problem.jacobian(x, A)
         accepted += 1
         history.append(scaled)
+        energies.append(energy)
+        if len(energies) > STAGNATION_WINDOW and \
+                energies[-STAGNATION_WINDOW - 1] - energy <= STAGNATION_DROP * max(abs(energy), abs(e_start)):
+            # the line search only finds round-off decreases: the shifted Newton direction
+            # of a nearly singular (floppy) mode is useless here; give up early
+            reason = "stagnation"
+            break
     problem.from_vec(x)
     problem.residual(x, F)
     B.destroy()
