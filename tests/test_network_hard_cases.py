@@ -32,7 +32,7 @@ def test_one_requested_step_to_60_percent_passes_snaps(tmp_path):
     assert c.counters["steps"] > 5
     assert c.counters["fallbacks"] >= 1 and len(c.snaps) >= 1
     for snap in c.snaps:
-        assert 0.3 < snap.lam_to < 0.6
+        assert 0.3 < snap.lam_to <= 0.6  # the last step may end in a snap
         assert snap.energy_released > 0  # a snap releases elastic energy
     # the final state is a static equilibrium (residual below Newton's own tolerance) and stable
     p = test.problem

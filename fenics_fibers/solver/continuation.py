@@ -391,6 +391,7 @@ class Continuation:
         cycle_cuts = 0  # cycle failures since the last fallback or 3 clean steps in a row
         clean = 0
         streak = 0  # > 0 right after fallbacks: folds come in cascades (avalanches)
+        smooth_step = 0.0  # the last step Newton converged on without a fallback
         while direction * (target - lam) > 1e-14 * max(1.0, abs(target)):
             # rebase the rotations at the start of a step, never between a converged step
             # and its record: a rebase changes the discrete rotation interpolation, so the
@@ -410,7 +411,10 @@ class Continuation:
                     f"the tangent stiffness is singular at load {lam:.6g}: the structure is a mechanism under "
                     "these supports (a free rigid-body motion or a floppy mode); add supports, or use a beam "
                     "model instead of truss", step=self.counters["steps"], load=lam)
-            method_cycle = self._last_reason in ("two_cycle", "stagnation")
+            # in a cascade a Newton that only crawls (its steps damped by the rotation cap,
+            # "slow") at a step no larger than the smooth steps before it is another fold
+            method_cycle = self._last_reason in ("two_cycle", "stagnation") or (
+                self._last_reason == "slow" and streak > 0 and step <= 2.0 * smooth_step)
             snapped = False
             # in a cascade of snaps, the next 2-cycle goes to the fallback at once
             if not ok and o.fallback == "descent" and (
@@ -438,6 +442,7 @@ class Continuation:
                 if not snapped:
                     self._last_increment = p.system.w.x.array - start.w
                     self._last_dlam = lam_to - lam
+                    smooth_step = abs(lam_to - lam)
                 self._rate = None
                 lam = lam_to
                 self.counters["steps"] += 1
