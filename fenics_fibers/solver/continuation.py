@@ -306,6 +306,35 @@ class Continuation:
             released = pi_start - p.potential_energy()
         self.snaps.append(SnapEvent(lam_from, lam_to, released, 0, method))
 
+    def _descend(self, lam_from: float, lam_to: float, label: str):  # noqa: ANN202
+        """Energy descent from the current state, logged as ``label``.
+
+        A stagnating ``inertia`` descent (a long slide along a floppy mode, where the
+        shifted Newton steps only find round-off decreases) hands over to
+        Levenberg-Marquardt, which goes on from the lower-energy state it reached
+        (measured on the paper network, z = 3.7, d = 300 nm at 45.9 % strain: inertia
+        stuck for 400 iterations, LM converged in 117; docs/solver.md).
+
+        Returns:
+            The descent result (iterations of both stages) and the method name.
+        """
+        p = self.problem
+        res = energy_descent(p, self.descent, self.newton, tolerances=self.solver.tolerances)
+        self.counters["factorizations"] += res.factorizations
+        fn, mn = p.residual_norms(p.b)
+        self._record(StepRecord(self.counters["steps"], lam_from, lam_to, label, res.converged, res.iterations,
+                                res.reason, fn, mn, res.time, res.factorizations, res.energy_start, res.energy_end))
+        if res.converged or self.descent.method != "inertia" or res.reason not in (
+                "stagnation", "max_iterations", "line_search"):
+            return res, "descent"
+        lm = energy_descent(p, replace(self.descent, method="lm"), self.newton, tolerances=self.solver.tolerances)
+        self.counters["factorizations"] += lm.factorizations
+        fn, mn = p.residual_norms(p.b)
+        self._record(StepRecord(self.counters["steps"], lam_from, lam_to, f"{label} (lm)", lm.converged,
+                                lm.iterations, lm.reason, fn, mn, lm.time, lm.factorizations, lm.energy_start,
+                                lm.energy_end))
+        return replace(lm, iterations=res.iterations + lm.iterations, energy_start=res.energy_start), "descent + lm"
+
     def _fallback(self, lam_from: float, lam_to: float, start) -> bool:  # noqa: ANN001
         p = self.problem
         restore(p, start)
@@ -318,28 +347,8 @@ class Continuation:
         # start from the predicted state: the global response to the load step is then
         # already there and the descent only has to resolve the local snap
         self._predict(lam_to - lam_from)
-        res = energy_descent(p, self.descent, self.newton, tolerances=self.solver.tolerances)
         self.counters["fallbacks"] += 1
-        self.counters["factorizations"] += res.factorizations
-        fn, mn = p.residual_norms(p.b)
-        self._record(StepRecord(self.counters["steps"], lam_from, lam_to, "descent", res.converged, res.iterations,
-                                res.reason, fn, mn, res.time, res.factorizations, res.energy_start, res.energy_end))
-        snap_method = "descent"
-        if not res.converged and self.descent.method == "inertia" and res.reason in ("stagnation", "max_iterations",
-                                                                                      "line_search"):
-            # a long slide along a floppy mode, where the shifted Newton steps only find
-            # round-off decreases: Levenberg-Marquardt (damped, gradient-like steps) goes on
-            # from the lower-energy state the inertia descent reached (measured on the paper
-            # network, z = 3.7, d = 300 nm at 45.9 % strain: inertia stuck, LM converged)
-            lm = energy_descent(p, replace(self.descent, method="lm"), self.newton,
-                                tolerances=self.solver.tolerances)
-            self.counters["factorizations"] += lm.factorizations
-            fn, mn = p.residual_norms(p.b)
-            self._record(StepRecord(self.counters["steps"], lam_from, lam_to, "descent (lm)", lm.converged,
-                                    lm.iterations, lm.reason, fn, mn, lm.time, lm.factorizations, lm.energy_start,
-                                    lm.energy_end))
-            res = replace(lm, iterations=res.iterations + lm.iterations, energy_start=res.energy_start)
-            snap_method = "descent + lm"
+        res, snap_method = self._descend(lam_from, lam_to, "descent")
         if not res.converged:
             return False
         ok = self._newton(lam_from, lam_to, tight=True)
@@ -364,18 +373,17 @@ class Continuation:
             return
         start = snapshot(p)
         e0 = p.potential_energy()
-        res = energy_descent(p, self.descent, self.newton, tolerances=self.solver.tolerances)
         self.counters["fallbacks"] += 1
-        self.counters["factorizations"] += res.factorizations
-        fn, mn = p.residual_norms(p.b)
-        self._record(StepRecord(self.counters["steps"], lam, lam, "stability", res.converged, res.iterations,
-                                f"{neg} negative eigenvalues: {res.reason}", fn, mn, res.time, res.factorizations,
-                                res.energy_start, res.energy_end))
+        res, method = self._descend(lam, lam, f"stability ({neg} negative eigenvalues)")
         if not (res.converged and self._newton(lam, lam, tight=True)):
             restore(p, start)
             raise ConvergenceError(f"the equilibrium at load {lam:.6g} is unstable ({neg} negative eigenvalues) and no "
                                    "stable state was found from it", step=self.counters["steps"], load=lam)
-        self.snaps.append(SnapEvent(lam, lam, e0 - p.potential_energy(), res.iterations, "stability"))
+        # the descent ends only where the tangent is positive definite: the recorded state
+        # is a local minimum (the count above was that of the saddle it started from)
+        self.last_negative_eigenvalues = 0
+        self.snaps.append(SnapEvent(lam, lam, e0 - p.potential_energy(), res.iterations,
+                                    "stability" if method == "descent" else "stability + lm"))
 
     def advance_to(self, target: float, on_step: Callable[[float], None] | None = None) -> None:
         """Advance the load parameter to ``target`` (converged and polished there).

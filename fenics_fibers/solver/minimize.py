@@ -58,6 +58,9 @@ class DescentOptions:
         perturbations: How many times to perturb off a saddle.
         perturbation: Size of the first perturbation, relative to the median element length
             (each further one is 10 times larger).
+        negative_curvature: When K is indefinite, also try a step along its direction of
+            most negative curvature (inverse iteration with the shifted factorisation) and
+            keep whichever trial has the lower energy.
     """
 
     method: str = "inertia"
@@ -67,6 +70,7 @@ class DescentOptions:
     check_minimum: bool = True
     perturbations: int = 3
     perturbation: float = 1e-3
+    negative_curvature: bool = True
 
 
 @dataclass
@@ -150,6 +154,74 @@ def negative_eigenvalue_count(problem: StaticProblem, A: PETSc.Mat | None = None
     ksp.destroy()
     B.destroy()
     return neg
+
+
+def _negative_curvature(ksp: PETSc.KSP, A: PETSc.Mat, D: PETSc.Vec, F: PETSc.Vec, problem: StaticProblem,
+                        ctx, o):  # noqa: ANN001, ANN202
+    """Try a step along the direction of most negative curvature of K (metric D).
+
+    Inverse iteration with the factorised K + mu D (positive definite) converges to the
+    eigenvector of K's most negative eigenvalue. If its curvature is negative, the step
+    along it (sign: downhill, size: ``max_rotation_step`` on the largest nodal rotation, or
+    a tenth of the median element length in displacement) is backtracked on the energy.
+
+    Returns:
+        ``(energy, scaled residual, state)`` of the best trial, or None if the curvature
+        is not negative or no trial lowers the energy.
+    """
+    x = problem.x
+    v = x.duplicate()
+    v.array_w[:] = _perturbation(problem, 1.0, 7)
+    v.array_w[problem.constrained] = 0.0
+    Dv = v.duplicate()
+    for _ in range(4):
+        Dv.pointwiseMult(D, v)
+        ksp.solve(Dv, v)
+        v.array_w[problem.constrained] = 0.0
+        nrm = v.norm()
+        if not nrm > 0:
+            return None
+        v.scale(1.0 / nrm)
+    Av = v.duplicate()
+    A.mult(v, Av)
+    curvature = v.dot(Av)
+    Dv.destroy()
+    Av.destroy()
+    if not curvature < 0:
+        v.destroy()
+        return None
+    if F.dot(v) > 0:
+        v.scale(-1.0)
+    rmax = 0.0
+    if ctx.rot_dofs is not None and len(ctx.rot_dofs):
+        rmax = float(np.max(np.linalg.norm(v.array_r[ctx.rot_dofs], axis=1), initial=0.0))
+    rmax = problem.comm.allreduce(rmax, op=MPI.MAX)
+    nv = problem.system.nm.num_owned_vertices
+    umax = float(np.max(np.linalg.norm(v.array_r[problem.system.vertex_dofs[:nv, :3]], axis=1), initial=0.0))
+    umax = problem.comm.allreduce(umax, op=MPI.MAX)
+    scale = min((o.max_rotation_step or 0.5) / rmax if rmax > 0 else np.inf,
+                0.1 * problem.length_scale / umax if umax > 0 else np.inf)
+    if not np.isfinite(scale):
+        v.destroy()
+        return None
+    v.scale(scale)
+    best = None
+    trial = x.duplicate()
+    for _ in range(12):
+        x.copy(trial)
+        trial.axpy(1.0, v)
+        e, sc = ctx.evaluate(trial)
+        if best is None or e < best[0]:
+            if best is not None:
+                best[2].destroy()
+            best = (e, sc, trial.copy())
+        elif best is not None and e > best[0]:
+            break
+        v.scale(0.5)
+    trial.destroy()
+    v.destroy()
+    ctx.evaluate(x)  # the residual of x back in problem.b
+    return best
 
 
 def _perturb(problem: StaticProblem, x: PETSc.Vec, size: float, seed: int) -> None:
@@ -236,8 +308,8 @@ class _Context:
         D.array_w[:] = np.maximum(darr, floor)
         D.array_w[p.constrained] = 0.0
 
-    def cap(self, dx: PETSc.Vec, limit: float | None) -> None:
-        """Scale dx so that no node rotates by more than ``limit``."""
+    def cap(self, dx: PETSc.Vec, limit: float | None) -> float:
+        """Scale dx so that no node rotates by more than ``limit``; returns the factor."""
         if not limit or self.rot_dofs is None or not len(self.rot_dofs):
             rmax = 0.0
         else:
@@ -245,6 +317,8 @@ class _Context:
         rmax = self.p.comm.allreduce(rmax, op=MPI.MAX)
         if limit and rmax > limit:
             dx.scale(limit / rmax)
+            return limit / rmax
+        return 1.0
 
 
 def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOptions,
@@ -329,6 +403,9 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
         F.copy(trial)
         trial.scale(-1.0)
         ksp.solve(trial, dx)
+        nc = None
+        if mu > INERTIA_TOLERANCE and o.negative_curvature:
+            nc = _negative_curvature(ksp, A, D, F, problem, ctx, o)
         ksp.destroy()
         ctx.cap(dx, o.max_rotation_step)
         slope = F.dot(dx)  # directional derivative of the energy (< 0: descent)
@@ -346,6 +423,14 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
             if ok:
                 break
             alpha *= 0.5
+        if nc is not None:
+            # a step along the direction of negative curvature: from near a saddle the
+            # shifted Newton step only grows the unstable component geometrically
+            e_nc, s_nc, vec = nc
+            if e_nc < energy - 1e-12 * abs(energy) and (not ok or e_nc < e_trial):
+                vec.copy(trial)
+                e_trial, s_trial, ok, alpha = e_nc, s_nc, True, -1.0
+            vec.destroy()
         if not ok:
             problem.residual(x, F)
             reason = "line_search"
