@@ -25,6 +25,11 @@ def _f(v: str) -> float:
         return float("nan")
 
 
+def _verdict(checks: list[bool]) -> str:
+    """'yes' if every available check holds, 'no' if one fails, 'no data' if none."""
+    return "no data" if not checks else ("yes" if all(checks) else "no")
+
+
 def _nearest(rows: list[dict], strain: float, tol: float = 1e-6) -> list[dict]:
     return [r for r in rows if abs(_f(r["strain"]) - strain) < tol]
 
@@ -88,17 +93,18 @@ def main() -> None:
         a30 = [local_value(3.7, d, 0.30, "anisotropy_yx")[0] for d in diam]
         lines.append("| Y/X anisotropy below 4 up to 30 % (z = 3.7) | " + ", ".join(
             f"D {1000 * d:.0f} nm: {a:.2f}" for d, a in zip(diam, a30)) + f" | "
-                     f"{'yes' if all(a < 4 for a in a30 if np.isfinite(a)) else 'no'} |")
+                     f"{_verdict([a < 4 for a in a30 if np.isfinite(a)])} |")
         a45, se45, n45 = local_value(3.7, thin, 0.45, "anisotropy_yx")
         lines.append(f"| anisotropy > 10 at 45 % for the thinnest fibers (z = 3.7) | {a45:.2f} +- {se45:.2f} "
                      f"(n = {n45}) | {'yes' if a45 > 10 else 'no'} |")
         for d in diam:
             y37 = [local_value(3.7, d, s, "fold_change_y")[0] for s in (0.2, 0.3, 0.4)]
             y50 = [local_value(5.0, d, s, "fold_change_y")[0] for s in (0.2, 0.3, 0.4)]
-            more = all(b > a for a, b in zip(y37, y50) if np.isfinite(a) and np.isfinite(b))
+            pairs = [(a, b) for a, b in zip(y37, y50) if np.isfinite(a) and np.isfinite(b)]
+            verdict = "no data" if not pairs else ("yes" if all(b > a for a, b in pairs) else "no")
             lines.append(f"| z = 5.0 stiffens locally more than z = 3.7 (D {1000 * d:.0f} nm; fold change y at "
                          f"20/30/40 %) | 3.7: {', '.join(f'{v:.2f}' for v in y37)}; 5.0: "
-                         f"{', '.join(f'{v:.2f}' for v in y50)} | {'yes' if more else 'no'} |")
+                         f"{', '.join(f'{v:.2f}' for v in y50)} | {verdict} |")
     # local against global stiffening in y
     gvals = defaultdict(dict)
     for r in glob:
@@ -117,6 +123,8 @@ def main() -> None:
             ok = (frac < 0.5) if z == 3.7 else (frac > 0.5)
             lines.append(f"| {expect} (z = {z}) | {'; '.join(parts)} | {'yes' if ok else 'no'} "
                          f"({100 * frac:.0f} % of points local > global) |")
+        else:
+            lines.append(f"| {expect} (z = {z}) | no completed runs with probes | no data |")
     text = "\n".join(lines) + "\n"
     if args.out:
         Path(args.out).write_text(text)

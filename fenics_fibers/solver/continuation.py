@@ -439,8 +439,9 @@ class Continuation:
                 snapped = ok
                 if ok:
                     streak = 2
-                    # the next step jumps further: a cascade is passed in fewer descents
-                    self.step = min(max(self.step, step, 0.25 * o.initial_step) * 2.0, o.max_step or np.inf)
+                    # the next step jumps further (a cascade is passed in fewer descents), but
+                    # on the scale of the smooth steps before the snap, not of the request
+                    self.step = min(max(self.step, step, smooth_step) * 2.0, o.max_step or np.inf)
                 if not ok and fallbacks_here > o.max_fallbacks:
                     break
             if ok:
