@@ -336,10 +336,13 @@ class TensileTest:
 
     # ------------------------------------------------------------- checkpoint
     def _fingerprint(self, options: TensileOptions | None = None, schedule: bool = True) -> str:
-        """Hash of the network and the options (without the strain schedule if not ``schedule``)."""
+        """Hash of the network and the options (if not ``schedule``: without the strain
+        schedule and the solver options)."""
         opts = (options or self.options).as_dict()
         if not schedule:
-            for key in ("max_strain", "record_every", "strains"):
+            # the schedule may grow, and the solver strategy may change, on a resume (a
+            # stuck run can continue with other solver settings); the physics may not
+            for key in ("max_strain", "record_every", "strains", "newton", "continuation"):
                 opts.pop(key, None)
         data = json.dumps({"options": opts, "nodes": self.network.num_nodes,
                            "elements": self.network.num_elements,

@@ -51,6 +51,10 @@ class ContinuationOptions:
         easy_iterations: A step is easy if Newton took at most this many iterations.
         cut: Step reduction factor after a failure.
         cycle_cuts: Cuts tried after a 2-cycle/stagnation before the fallback.
+        max_snap_step: In a cascade of snaps (right after a fallback) the next failed step
+            goes to the fallback at once if it is at most this long; the steps of a cascade
+            double up to it. It bounds the load interval one descent jumps over (the path
+            inside it is not followed); None: no bound.
         predictor: ``secant`` or ``none``.
         fallback: ``descent`` (energy descent) or ``none``.
         polish: Re-solve record points with tolerances tightened by this factor (1: off).
@@ -76,6 +80,7 @@ class ContinuationOptions:
     easy_iterations: int = 6
     cut: float = 0.5
     cycle_cuts: int = 2
+    max_snap_step: float | None = 0.01
     predictor: str = "secant"
     fallback: str = "descent"
     polish: float = 1e-2
@@ -400,6 +405,7 @@ class Continuation:
         clean = 0
         streak = 0  # > 0 right after fallbacks: folds come in cascades (avalanches)
         smooth_step = 0.0  # the last step Newton converged on without a fallback
+        last_step = 0.0  # the last accepted step (a fallback's included)
         while direction * (target - lam) > 1e-14 * max(1.0, abs(target)):
             # rebase the rotations at the start of a step, never between a converged step
             # and its record: a rebase changes the discrete rotation interpolation, so the
@@ -420,13 +426,14 @@ class Continuation:
                     "these supports (a free rigid-body motion or a floppy mode); add supports, or use a beam "
                     "model instead of truss", step=self.counters["steps"], load=lam)
             # in a cascade a Newton that only crawls (its steps damped by the rotation cap,
-            # "slow") at a step no larger than the smooth steps before it is another fold
+            # ("slow") at a step no larger than twice the last accepted one is another fold
+            cascade = streak > 0 and step <= (o.max_snap_step or np.inf) * (1 + 1e-9)
             method_cycle = self._last_reason in ("two_cycle", "stagnation") or (
-                self._last_reason == "slow" and streak > 0 and step <= 2.0 * smooth_step)
+                self._last_reason == "slow" and cascade and step <= 2.0 * last_step * (1 + 1e-9))
             snapped = False
-            # in a cascade of snaps, the next 2-cycle goes to the fallback at once
+            # in a cascade of snaps, the next fold goes to the fallback at once
             if not ok and o.fallback == "descent" and (
-                    (method_cycle and (cycle_cuts >= o.cycle_cuts or streak > 0)) or step <= o.min_step * 1.0001):
+                    (method_cycle and (cycle_cuts >= o.cycle_cuts or cascade)) or step <= o.min_step * 1.0001):
                 e_before = self._energy_of(start)
                 ok = self._local_relaxation(lam, lam_to, start)
                 if ok:
@@ -441,7 +448,8 @@ class Continuation:
                     streak = 2
                     # the next step jumps further (a cascade is passed in fewer descents), but
                     # on the scale of the smooth steps before the snap, not of the request
-                    self.step = min(max(self.step, step, smooth_step) * 2.0, o.max_step or np.inf)
+                    self.step = min(max(self.step, step, smooth_step) * 2.0, o.max_step or np.inf,
+                                    o.max_snap_step or np.inf)
                 if not ok and fallbacks_here > o.max_fallbacks:
                     break
             if ok:
@@ -453,6 +461,7 @@ class Continuation:
                     self._last_dlam = lam_to - lam
                     smooth_step = abs(lam_to - lam)
                 self._rate = None
+                last_step = abs(lam_to - lam)
                 lam = lam_to
                 self.counters["steps"] += 1
                 clean += 1
