@@ -11,6 +11,7 @@ from __future__ import annotations
 from typing import Any
 
 __all__ = [
+    "LockingWarning",
     "FibersError",
     "InputError",
     "NetworkError",
@@ -26,6 +27,10 @@ def format_value(value: Any) -> str:
     """Short printable form of a value for an error message."""
     text = repr(value)
     return text if len(text) <= 80 else text[:77] + "..."
+
+
+class LockingWarning(UserWarning):
+    """A discretisation that is known to lock (over-stiff results for slender fibers)."""
 
 
 class FibersError(Exception):

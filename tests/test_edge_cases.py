@@ -87,3 +87,18 @@ def test_file_round_trip_is_exact_property(tmp_path_factory, cells, z, jitter, m
         back = read_msh(path)
     assert back.equals(net)
     assert np.array_equal(back.node_kind, net.node_kind)
+
+
+def test_locking_discretisations_warn_and_the_defaults_do_not():
+    import warnings
+
+    from fenics_fibers.errors import LockingWarning
+    from fenics_fibers.physics.beam import Discretisation
+
+    for label in ("P1P1-q2", "P2P1-q3", "P2P2-q4"):
+        with pytest.warns(LockingWarning, match=label):
+            Discretisation.parse(label)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", LockingWarning)
+        for label in ("P1P1", "P2P1", "P2P1-q2", "P2P2"):
+            Discretisation.parse(label)

@@ -15,8 +15,10 @@ the energy density of :mod:`~fenics_fibers.physics.energy`, integrated with
 derivatives of the one energy, so they are consistent by construction.
 
 Discretisations (measured in ``benchmarks/``): P1 displacement / P1 rotation with one
-Gauss point (reduced integration, as Abaqus B31) is locking-free and the default; P2/P1
-with two points is the more accurate alternative at large strain.
+Gauss point (reduced integration, as Abaqus B31) is locking-free and the default, and on
+networks the most accurate per dof; P2/P1 with two points converges faster on single
+smooth beams (roll-up, elastica). More Gauss points than the reduced rule lock and give a
+:class:`~fenics_fibers.errors.LockingWarning` (docs/defaults.md).
 """
 
 from __future__ import annotations
@@ -76,6 +78,16 @@ class Discretisation:
         if not (1 <= self.quadrature_points <= 6):
             raise InputError("need 1 to 6 Gauss points per element", field="quadrature_points",
                              value=self.quadrature_points)
+        if self.quadrature_points > max(self.displacement_degree, self.rotation_degree):
+            import warnings
+
+            from fenics_fibers.errors import LockingWarning
+
+            warnings.warn(f"element {self.name}: more Gauss points than the reduced rule "
+                          f"(q{max(self.displacement_degree, self.rotation_degree)}) lock for slender fibers "
+                          "(measured: P1P1-q2 cantilever error 0.95 at L/r = 100; P2P1-q3 stress error 0.86 on a "
+                          "network at 40 % strain; docs/verification.md, docs/defaults.md)",
+                          LockingWarning, stacklevel=3)
 
     @property
     def quadrature_degree(self) -> int:
