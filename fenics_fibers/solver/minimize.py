@@ -443,7 +443,7 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
         accepted += 1
         history.append(scaled)
         energies.append(energy)
-        if len(energies) > STAGNATION_WINDOW and \
+        if scaled > 1.0 and len(energies) > STAGNATION_WINDOW and \
                 energies[-STAGNATION_WINDOW - 1] - energy <= STAGNATION_DROP * max(abs(energy), abs(e_start)):
             # the line search only finds round-off decreases: the shifted Newton direction
             # of a nearly singular (floppy) mode is useless here; give up early
