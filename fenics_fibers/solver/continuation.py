@@ -152,6 +152,7 @@ class Continuation:
         self._last_dlam: float | None = None
         self.counters = {"steps": 0, "newton_iterations": 0, "fallbacks": 0, "factorizations": 0}
         self._last_reason = ""
+        self._cascade: tuple[int, float, float] = (0, 0.0, 0.0)
         self._last_iterations = 0
         self._rate: np.ndarray | None = None
         self.last_negative_eigenvalues = -1
@@ -403,9 +404,11 @@ class Continuation:
         fallbacks_here = 0
         cycle_cuts = 0  # cycle failures since the last fallback or 3 clean steps in a row
         clean = 0
-        streak = 0  # > 0 right after fallbacks: folds come in cascades (avalanches)
-        smooth_step = 0.0  # the last step Newton converged on without a fallback
-        last_step = 0.0  # the last accepted step (a fallback's included)
+        # a cascade goes on across record points: its state is kept between calls
+        # streak > 0 right after fallbacks (folds come in cascades, avalanches);
+        # smooth_step: the last step Newton converged on without a fallback;
+        # last_step: the last accepted step (a fallback's included)
+        streak, smooth_step, last_step = self._cascade
         while direction * (target - lam) > 1e-14 * max(1.0, abs(target)):
             # rebase the rotations at the start of a step, never between a converged step
             # and its record: a rebase changes the discrete rotation interpolation, so the
@@ -483,6 +486,7 @@ class Continuation:
             self.step = max(step * o.cut, o.min_step)
             self._last_increment = None if self.options.predictor == "none" else self._last_increment
         else:
+            self._cascade = (streak, smooth_step, last_step)
             # at the target: polish, then make sure the state is stable
             converged = snapshot(p)
             if not self._newton(lam, lam, tight=True):
@@ -512,7 +516,7 @@ class Continuation:
     def get_state(self) -> dict:
         """Step-control state (step size, predictor increment, counters) for checkpoints."""
         return {"step": self.step, "last_dlam": self._last_dlam, "counters": dict(self.counters),
-                "last_increment": self._last_increment, "rate": self._rate}
+                "last_increment": self._last_increment, "rate": self._rate, "cascade": list(self._cascade)}
 
     def set_state(self, state: dict) -> None:
         """Restore :meth:`get_state` output."""
@@ -521,4 +525,6 @@ class Continuation:
         self.counters.update(state["counters"])
         self._last_increment = state["last_increment"]
         self._rate = state.get("rate")
+        streak, smooth, last = state.get("cascade", (0, 0.0, 0.0))
+        self._cascade = (int(streak), float(smooth), float(last))
 
