@@ -9,7 +9,8 @@ import pytest
 from fenics_fibers._mpi import MPI
 from fenics_fibers.io.results import read_csv
 from fenics_fibers.network import LatticeParameters, generate_network
-from fenics_fibers.scenes.beads import BeadOptions, choose_bead_centres, insert_beads, np_tangent_operator
+from fenics_fibers.physics.rotations import np_tangent_operator
+from fenics_fibers.scenes.beads import BeadOptions, choose_bead_centres, insert_beads
 from fenics_fibers.scenes.probes import ProbeOptions, central_nodes
 from fenics_fibers.scenes.tensile import TensileOptions, TensileTest
 

@@ -29,6 +29,7 @@ import numpy.typing as npt
 import ufl
 
 __all__ = [
+    "np_tangent_operator",
     "skew",
     "axial",
     "rotation_coefficients",
@@ -96,15 +97,30 @@ def tangent_operator(theta: ufl.core.expr.Expr) -> ufl.core.expr.Expr:
 # ------------------------------------------------------------------ numpy side
 def np_rotation_matrix(theta: npt.ArrayLike) -> npt.NDArray[np.float64]:
     """Rotation matrices of rotation vectors, shape (..., 3) -> (..., 3, 3)."""
+    th, x, p = _np_skew(theta)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        a1 = np.where(x < 1e-8, 1.0 - x**2 / 6, np.sin(x) / x)
+        a2 = np.where(x < 1e-8, 0.5 - x**2 / 24, (1 - np.cos(x)) / x**2)
+    return np.eye(3) + a1 * p + a2 * (p @ p)
+
+
+def np_tangent_operator(theta: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """T(theta) of the exponential map (d theta -> spatial rotation increment), (..., 3) -> (..., 3, 3)."""
+    th, x, p = _np_skew(theta)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        a2 = np.where(x < 1e-4, 0.5 - x**2 / 24, (1 - np.cos(x)) / x**2)
+        a3 = np.where(x < 1e-4, 1 / 6 - x**2 / 120, (x - np.sin(x)) / x**3)
+    return np.eye(3) + a2 * p + a3 * (p @ p)
+
+
+def _np_skew(theta: npt.ArrayLike):  # noqa: ANN202
+    """(theta, |theta| as (..., 1, 1), skew(theta)) for arrays of rotation vectors."""
     th = np.asarray(theta, dtype=np.float64)
     x = np.linalg.norm(th, axis=-1)[..., None, None]
     p = np.zeros(th.shape[:-1] + (3, 3))
     p[..., 0, 1], p[..., 0, 2], p[..., 1, 2] = -th[..., 2], th[..., 1], -th[..., 0]
     p[..., 1, 0], p[..., 2, 0], p[..., 2, 1] = th[..., 2], -th[..., 1], th[..., 0]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        a1 = np.where(x < 1e-8, 1.0 - x**2 / 6, np.sin(x) / x)
-        a2 = np.where(x < 1e-8, 0.5 - x**2 / 24, (1 - np.cos(x)) / x**2)
-    return np.eye(3) + a1 * p + a2 * (p @ p)
+    return th, x, p
 
 
 def np_rotation_vector(rot: npt.ArrayLike) -> npt.NDArray[np.float64]:

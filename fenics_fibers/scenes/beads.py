@@ -42,6 +42,7 @@ import numpy.typing as npt
 from fenics_fibers._mpi import MPI
 from fenics_fibers.errors import InputError
 from fenics_fibers.network.model import Network
+from fenics_fibers.physics.rotations import np_tangent_operator
 from fenics_fibers.problem import Constraint, StaticProblem
 from fenics_fibers.scenes.probes import probe_constraints
 from fenics_fibers.solver.continuation import Continuation, ContinuationOptions
@@ -49,8 +50,7 @@ from fenics_fibers.solver.newton import NewtonOptions
 from fenics_fibers.solver.state import restore, snapshot
 from fenics_fibers.solver.tangent import Tangent
 
-__all__ = ["BEAD_METHODS", "BeadOptions", "insert_beads", "choose_bead_centres", "BeadProbes",
-           "np_tangent_operator"]
+__all__ = ["BEAD_METHODS", "BeadOptions", "insert_beads", "choose_bead_centres", "BeadProbes"]
 
 BEAD_METHODS = ("tangent", "clamped", "displacement")
 _DIRS = {"x": 0, "y": 1, "z": 2}
@@ -192,19 +192,6 @@ def choose_bead_centres(network: Network, count: int, radius: float, seed: int =
         raise InputError(f"could place only {len(chosen)} beads crossed by >= {min_fibers} fibers in the central "
                          "region (make it larger or the beads fewer)", field="beads", value=count)
     return np.round(np.array(chosen), 6)
-
-
-def np_tangent_operator(theta: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
-    """T(theta) of the exponential map, (..., 3) -> (..., 3, 3) (numpy)."""
-    th = np.asarray(theta, dtype=np.float64)
-    x = np.linalg.norm(th, axis=-1)[..., None, None]
-    p = np.zeros(th.shape[:-1] + (3, 3))
-    p[..., 0, 1], p[..., 0, 2], p[..., 1, 2] = -th[..., 2], th[..., 1], -th[..., 0]
-    p[..., 1, 0], p[..., 2, 0], p[..., 2, 1] = th[..., 2], -th[..., 1], th[..., 0]
-    with np.errstate(invalid="ignore", divide="ignore"):
-        a2 = np.where(x < 1e-4, 0.5 - x**2 / 24, (1 - np.cos(x)) / x**2)
-        a3 = np.where(x < 1e-4, 1 / 6 - x**2 / 120, (x - np.sin(x)) / x**3)
-    return np.eye(3) + a2 * p + a3 * (p @ p)
 
 
 @dataclass
