@@ -428,8 +428,9 @@ class Continuation:
                     f"the tangent stiffness is singular at load {lam:.6g}: the structure is a mechanism under "
                     "these supports (a free rigid-body motion or a floppy mode); add supports, or use a beam "
                     "model instead of truss", step=self.counters["steps"], load=lam)
-            # in a cascade a Newton that only crawls (its steps damped by the rotation cap,
-            # ("slow") at a step no larger than twice the last accepted one is another fold
+            # in a cascade (right after a fallback, steps up to max_snap_step) a Newton that
+            # only crawls ("slow": its steps damped by the rotation cap) at a step no larger
+            # than twice the last accepted one is another fold
             cascade = streak > 0 and step <= (o.max_snap_step or np.inf) * (1 + 1e-9)
             method_cycle = self._last_reason in ("two_cycle", "stagnation") or (
                 self._last_reason == "slow" and cascade and step <= 2.0 * last_step * (1 + 1e-9))
