@@ -14,8 +14,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import os
-import platform
 import resource
 import time
 from pathlib import Path
@@ -44,15 +42,9 @@ def event_times() -> dict[str, float]:
 
 def machine() -> str:
     """One line describing the machine."""
-    cpu = "unknown cpu"
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
+    from fenics_fibers.io.results import machine_description
+
+    return machine_description()
 
 
 def run_stretch(net, opts: TensileOptions, comm, folder: str) -> dict:  # noqa: ANN001

@@ -40,7 +40,6 @@ for _v in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 import argparse  # noqa: E402
 import csv  # noqa: E402
 import json  # noqa: E402
-import platform  # noqa: E402
 import shutil  # noqa: E402
 import sys  # noqa: E402
 import tempfile  # noqa: E402
@@ -1051,15 +1050,10 @@ def _log_axes(ax) -> None:  # noqa: ANN001
 
 
 def machine() -> str:
-    cpu = "unknown cpu"
-    try:
-        for line in open("/proc/cpuinfo"):
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
+    """One line describing the machine."""
+    from fenics_fibers.io.results import machine_description
+
+    return machine_description()
 
 
 STUDIES = {"elements": study_elements, "notes": study_notes, "models": study_models, "tolerances": study_tolerances,

@@ -23,7 +23,7 @@ import numpy.typing as npt
 from fenics_fibers.errors import InputError
 from fenics_fibers.io.atomic import atomic_path, ensure_dir, write_text
 
-__all__ = ["ResultFolder", "read_csv", "package_versions"]
+__all__ = ["ResultFolder", "read_csv", "package_versions", "machine_description"]
 
 
 def _fmt(v: Any) -> str:
@@ -40,6 +40,22 @@ def read_csv(path: str | os.PathLike) -> list[dict[str, str]]:
     """Rows of a CSV file as dicts of strings."""
     with open(path, newline="") as fh:
         return list(csv.DictReader(fh))
+
+
+def machine_description() -> str:
+    """One line describing this machine: CPU model, core count, OS and kernel release."""
+    import platform
+
+    cpu = "unknown cpu"
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
 
 
 def package_versions() -> dict[str, str]:
