@@ -269,3 +269,19 @@ def test_resume_extends_an_unfinished_run_from_an_old_checkpoint(tmp_path):
     with pytest.raises(InputError, match="another network"):
         TensileTest(small_network(cells=3, seed=99), TensileOptions(max_strain=0.2, **base),
                     comm=MPI.COMM_SELF).run(tmp_path / "a", resume=True)
+
+
+def test_resume_accepts_other_solver_settings_but_not_other_physics(tmp_path):
+    from fenics_fibers.errors import InputError
+    from fenics_fibers.solver.newton import NewtonOptions
+
+    net = small_network(cells=3)
+    base = dict(record_every=0.05, probes=ProbeOptions(count=0), fields=False)
+    TensileTest(net, TensileOptions(max_strain=0.05, **base), comm=MPI.COMM_SELF).run(tmp_path / "a")
+    other_solver = TensileOptions(max_strain=0.1, newton=NewtonOptions(max_rotation_step=0.3),
+                                  continuation=ContinuationOptions(initial_step=0.02), **base)
+    rows = TensileTest(net, other_solver, comm=MPI.COMM_SELF).run(tmp_path / "a", resume=True)
+    assert [r["strain"] for r in rows] == pytest.approx([0.0, 0.05, 0.1])
+    with pytest.raises(InputError, match="another network or other options"):
+        TensileTest(net, TensileOptions(max_strain=0.15, nu=0.4, **base), comm=MPI.COMM_SELF).run(tmp_path / "a",
+                                                                                                resume=True)
