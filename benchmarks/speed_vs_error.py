@@ -989,12 +989,8 @@ def plot(summary: list[dict], plt) -> None:  # noqa: ANN001
                 for x, y, lab in pts:
                     if q == "stress":
                         ax.annotate(lab.split("-")[0], (x, y), fontsize=7, textcoords="offset points", xytext=(3, 3))
-    _log_axes(ax)
-    ax.set_xlabel("CPU time of the stretch to 40 % (s)")
-    ax.set_ylabel("max relative error over strains")
-    ax.set_title(f"1. elements per fiber / type (ref m{REFERENCE[0]} {REFERENCE[1]})")
-    ax.legend(fontsize=6, ncol=2)
-    ax.grid(True, which="both", alpha=0.3)
+    _finish(ax, "CPU time of the stretch to 40 % (s)", "max relative error over strains",
+            f"1. elements per fiber / type (ref m{REFERENCE[0]} {REFERENCE[1]})", fontsize=6, ncol=2)
     ax = axes[1]
     to = [s for s in summary if s["study"] == "tolerances" and s["label"] != "rtol=1e-13"]
     for q, key in (("stress", "max_err_stress"), ("K", "max_err_K"), ("k", "max_err_k")):
@@ -1006,12 +1002,7 @@ def plot(summary: list[dict], plt) -> None:  # noqa: ANN001
     mo = [s for s in summary if s["study"] == "models" and s["label"] == "linear"]
     for s in mo:
         ax.plot([s["cpu_s"]], [s["max_err_stress"]], "x", color="k", ms=9, label="linear model: stress (to 40 %)")
-    _log_axes(ax)
-    ax.set_xlabel("CPU time of the stretch (s)")
-    ax.set_ylabel("max relative error")
-    ax.set_title("2./4. linear model, Newton rtol (ref rtol 1e-13)")
-    ax.legend(fontsize=7)
-    ax.grid(True, which="both", alpha=0.3)
+    _finish(ax, "CPU time of the stretch (s)", "max relative error", "2./4. linear model, Newton rtol (ref rtol 1e-13)")
     ax = axes[2]
     pr = [s for s in summary if s["study"] == "probes" and not s["label"].startswith("tangent")]
     for s in pr:
@@ -1029,14 +1020,20 @@ def plot(summary: list[dict], plt) -> None:  # noqa: ANN001
                     xytext=(3, -8))
     ax.plot([], [], "o", color="C0", label="force probe (per probe)")
     ax.plot([], [], "o", color="C3", label="displacement probe (per probe)")
-    _log_axes(ax)
-    ax.set_xlabel("CPU time per probe (s)")
-    ax.set_ylabel("max |k / k_tangent,full - 1|")
-    ax.set_title("3./6. finite probes, sub-model vs full tangent probe")
-    ax.legend(fontsize=7)
-    ax.grid(True, which="both", alpha=0.3)
+    _finish(ax, "CPU time per probe (s)", "max |k / k_tangent,full - 1|",
+            "3./6. finite probes, sub-model vs full tangent probe")
     fig.tight_layout()
     fig.savefig(RESULTS / f"{PREFIX}.png", dpi=130)
+
+
+def _finish(ax, xlabel: str, ylabel: str, title: str, fontsize: int = 7, ncol: int = 1) -> None:  # noqa: ANN001
+    """Log scales, labels, title, legend and grid of one panel."""
+    _log_axes(ax)
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(fontsize=fontsize, ncol=ncol)
+    ax.grid(True, which="both", alpha=0.3)
 
 
 def _log_axes(ax) -> None:  # noqa: ANN001
