@@ -49,6 +49,7 @@ import numpy as np
 
 import fenics_fibers._mpi  # noqa: F401  (MPI first)
 from fenics_fibers._mpi import MPI
+from fenics_fibers.errors import ConvergenceError
 from fenics_fibers.mesh import create_network_mesh
 from fenics_fibers.network.shapes import polyline_structure, straight_beam
 from fenics_fibers.physics.beam import BeamSystem, Discretisation
@@ -58,6 +59,9 @@ from fenics_fibers.solver.arclength import ArcLength, ArcLengthOptions, limit_po
 from fenics_fibers.solver.continuation import Continuation, ContinuationOptions
 from fenics_fibers.solver.minimize import negative_eigenvalue_count
 from fenics_fibers.solver.newton import NewtonOptions
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from verify import postbuckling_angle, postbuckling_load  # noqa: E402  (the elastica references)
 
 __all__ = [
     "AXIS", "NORMAL", "BINORMAL", "LENGTH", "E", "NU", "P1P1", "P2P1", "ELASTICA_K10", "FRAME", "Section",
@@ -267,25 +271,6 @@ def elastica(N: int = 32, disc: Discretisation = P2P1, r: float = LENGTH / 300,
 
 
 # -------------------------------------------------------------------- 3. post-buckling
-def postbuckling_angle(ratio: float) -> float:
-    """Tip rotation of the clamped-free elastica at P/P_cr = ratio: sqrt(ratio) = (2/pi) K(sin^2(a/2))."""
-    from scipy.optimize import brentq
-    from scipy.special import ellipk
-
-    if ratio <= 1.0:
-        return 0.0
-    target = math.sqrt(ratio) * math.pi / 2
-    m = brentq(lambda m: ellipk(m) - target, 0.0, 1 - 1e-15, xtol=1e-16)
-    return 2 * math.asin(math.sqrt(m))
-
-
-def postbuckling_load(alpha: float) -> float:
-    """P/P_cr of the clamped-free elastica with tip rotation alpha."""
-    from scipy.special import ellipk
-
-    return float((2 / math.pi * ellipk(math.sin(alpha / 2) ** 2)) ** 2)
-
-
 def postbuckling(N: int = 32, disc: Discretisation = P1P1, r: float = LENGTH / 300, eps: float = 1e-4,
                  targets=(2.0, 2.5), comm=MPI.COMM_WORLD, method: str = "arc") -> CaseResult:  # noqa: ANN001
     """Clamped-free column on the oblique axis, tip load lam P_cr (-AXIS + eps NORMAL).
@@ -605,8 +590,16 @@ def run_all(comm=MPI.COMM_WORLD, repeats: int = 3, log=print) -> list[CaseResult
             res.note += f"; discretisation error (N=32 vs 64, order 2) {est:.1e}"
             add(res)
     # 3. post-buckling
-    for method in ("arc", "newton"):
-        res = _timed(lambda method=method: postbuckling(32, comm=comm, method=method), repeats, comm)
+    for N, method in ((32, "arc"), (16, "newton"), (32, "newton")):
+        try:
+            res = _timed(lambda N=N, method=method: postbuckling(N, comm=comm, method=method), repeats, comm)
+        except ConvergenceError as exc:
+            # a row, not a crash: the stability descent of the N = 32 column does not
+            # finish (a near-neutral, curved azimuthal mode: docs/solver.md)
+            add(CaseResult(f"3 post-buckling to 2.5 P_cr ({P1P1.name}, N={N}, eps=0.0001)", "newton+cuts",
+                           0, 0, 0, 0, 0, float("nan"), float("nan"), postbuckling_angle(2.5), float("nan"),
+                           note=f"FAILED: {exc}"))
+            continue
         neg = res.extra["negative"]
         res.note += "; negative eigenvalues at " + ", ".join(f"{k:g}: {v}" for k, v in neg.items())
         if method == "arc":
@@ -670,9 +663,15 @@ def summary(rows: list[CaseResult]) -> list[str]:
            "  of the arc-length records.",
            "- Factorisations of the arc length include the tangent at the start; a step costs one per",
            "  correction (the predictor uses the tangent of the last corrector iterate).",
-           "- Post-buckling by load control converges, but to the *unstable* straight branch (the tip",
-           "  rotation stays below 1e-3 rad; the tangent has two negative eigenvalues, one per bending",
-           "  plane of the round section).",
+           "- Post-buckling by load control: Newton converges to the *unstable* straight branch (the",
+           "  tangent has two negative eigenvalues, one per bending plane of the round section); the",
+           "  stability check at the target then descends to the buckled state (N = 16: 0 negative",
+           "  eigenvalues after it). For N = 32 that descent does not finish: the buckled column of a",
+           "  round section has a near-neutral azimuthal mode (rotation of the buckled plane about the",
+           "  load axis, held only by the eps imperfection: smallest eigenvalue 1e-10 of the largest),",
+           "  and it is curved, so Newton steps along it overshoot; the descent reaches the right tip",
+           "  rotation (2.17390 rad against 2.17385) but not the residual tolerance, and the engine",
+           "  says so (the FAILED row). docs/solver.md has the measurements.",
            "  Arc length follows the stable post-buckled branch (no negative eigenvalue)."]
     arcs = {r.case: r for r in rows if r.case.startswith("4b") and r.method == "arc length"}
     r16 = next((r for c, r in arcs.items() if "N=16/" in c), None)

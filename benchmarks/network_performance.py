@@ -78,7 +78,7 @@ def append(kind: str, row: dict, comm) -> None:  # noqa: ANN001
     RESULTS.mkdir(exist_ok=True)
     path = RESULTS / f"{kind}.csv"
     rows = list(csv.DictReader(open(path))) if path.exists() else []
-    rows.append({k: (f"{v:.6g}" if isinstance(v, float) else v) for k, v in row.items()})
+    rows.append({k: (f"{v:.6g}" if isinstance(v, float) else str(v)) for k, v in row.items()})
     keys = list(dict.fromkeys(k for r in rows for k in r))
     with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, keys)
