@@ -72,13 +72,16 @@ def run_stretch(net, opts: TensileOptions, comm, folder: str) -> dict:  # noqa: 
             "factorizations_per_record": c["factorizations"] / max(1, len(rows) - 1)}
 
 
-def append(kind: str, row: dict, comm) -> None:  # noqa: ANN001
+def append(kind: str, row: dict | None, comm) -> None:  # noqa: ANN001
+    """Append ``row`` to ``results/<kind>.csv`` and rewrite ``results/<kind>.md`` (rank 0);
+    ``row=None`` only rewrites the table."""
     if comm.rank != 0:
         return
     RESULTS.mkdir(exist_ok=True)
     path = RESULTS / f"{kind}.csv"
     rows = list(csv.DictReader(open(path))) if path.exists() else []
-    rows.append({k: (f"{v:.6g}" if isinstance(v, float) else str(v)) for k, v in row.items()})
+    if row is not None:  # None: re-render the table from the CSV
+        rows.append({k: (f"{v:.6g}" if isinstance(v, float) else str(v)) for k, v in row.items()})
     keys = list(dict.fromkeys(k for r in rows for k in r))
     with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, keys)
@@ -101,7 +104,29 @@ def append(kind: str, row: dict, comm) -> None:  # noqa: ANN001
             except ValueError:
                 med.append(rs[-1].get(k, ""))
         lines.append("| " + " | ".join(list(key) + [str(len(rs))] + med) + " |")
+    if kind == "cost_growth":
+        lines += ["", *growth_fits(out, group)]
     (RESULTS / f"{kind}.md").write_text("\n".join(lines) + "\n")
+
+
+def growth_fits(groups: dict, keys: list[str]) -> list[str]:
+    """Least-squares exponents b of t = a dofs^b (median time per step, median peak memory)
+    for every (solver, ranks) series with at least 3 sizes."""
+    series: dict[tuple, list[tuple[float, float, float]]] = {}
+    for key, rs in groups.items():
+        k = dict(zip(keys, key))
+        med = lambda f: float(np.median([float(r[f]) for r in rs]))  # noqa: E731
+        series.setdefault((k.get("solver", ""), k.get("ranks", "")), []).append(
+            (med("dofs"), med("time_per_step_s"), med("peak_rss_MB")))
+    out = ["Fitted exponents (least squares in log-log over the sizes measured):", ""]
+    for (solver, ranks), pts in sorted(series.items()):
+        if len(pts) < 3:
+            continue
+        d, t, m = (np.log(np.array(c)) for c in zip(*sorted(pts)))
+        bt, bm = np.polyfit(d, t, 1)[0], np.polyfit(d, m, 1)[0]
+        out.append(f"- {solver}, {ranks} rank(s): time per step ~ dofs^{bt:.2f}, peak memory ~ dofs^{bm:.2f} "
+                   f"({len(pts)} sizes, {np.exp(d[0]):.3g}-{np.exp(d[-1]):.3g} dofs)")
+    return out
 
 
 def main() -> None:
@@ -115,8 +140,12 @@ def main() -> None:
     ap.add_argument("--cells", type=int, nargs="+", default=[6, 8, 10, 12, 14, 16, 19])
     ap.add_argument("--solver", default="mumps")
     ap.add_argument("--folder", default="/tmp/ff-bench")
+    ap.add_argument("--render", action="store_true", help="only rewrite the markdown table from the CSV")
     args = ap.parse_args()
     comm = MPI.COMM_WORLD
+    if args.render:
+        append({"paper": "paper_stretch", "growth": "cost_growth"}[args.kind], None, comm)
+        return
     stamp = time.strftime("%Y-%m-%d %H:%M")
     if args.kind == "paper":
         net = generate_network(LatticeParameters(z=args.z, seed=1, **{**preset("paper"), "radius": args.diameter / 2}))
