@@ -3,16 +3,16 @@
     python benchmarks/iterative_solvers.py --cells 6 10 --repeat 3
     mpiexec -n 2 python benchmarks/iterative_solvers.py --cells 10
 
-One linear system per network: the tangent K of a tensile test at 1 % applied strain
-(the state of the first Newton iteration) and its residual as the right-hand side, the
-system every Newton iteration solves. Networks: lattice ``cells``^3 of 5 um cells,
+One linear system per network: the tangent K of a tensile test with the top face moved
+to 1 % strain and the rest of the network still unloaded, and the out-of-balance forces
+that leaves as the right-hand side (the system of a Newton iteration of a load step). Networks: lattice ``cells``^3 of 5 um cells,
 jitter 3.5 um, seed 1, for the floppy case of the seed (z = 3.7, r = 50 nm) and the
 stiff one (z = 5.0, r = 250 nm). Solvers: MUMPS LU (the default), and GMRES(100) to a
 relative residual of 1e-10 (at most 1000 iterations) preconditioned by smoothed-aggregation
 AMG (GAMG, the six rigid-body modes as near-null space, block size 6) with two smoother
 choices, and by ILU(0). Reported: iterations, converged or not, the true relative
 residual |K x - b| / |b|, the solve time (setup included; median of ``--repeat``), and the
-growth of the process's peak memory during the solve.
+memory the solver holds (resident-set growth while it is alive).
 
 Writes ``benchmarks/results/iterative_solvers.csv`` and ``.md``.
 """
@@ -21,7 +21,6 @@ from __future__ import annotations
 
 import argparse
 import csv
-import resource
 import time
 from pathlib import Path
 
@@ -57,6 +56,7 @@ def tangent_system(cells: int, z: float, radius: float, comm):  # noqa: ANN001, 
     p = test.problem
     p.set_load(0.01)
     p.to_vec(p.x)
+    p.apply_constraints(p.x)  # the boundary displacement in x: b holds the forces it causes
     p.residual(p.x, p.b)
     p.jacobian(p.x, p.A)
     b = p.b.copy()
@@ -72,7 +72,7 @@ def solve(name: str, A: PETSc.Mat, b: PETSc.Vec, comm) -> dict:  # noqa: ANN001
     for k, v in SOLVERS[name].items():
         opts[k] = v
     x = b.duplicate()
-    mem0 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    mem0 = resident_MB()
     ksp = PETSc.KSP().create(comm)
     ksp.setOptionsPrefix(prefix)
     ksp.setOperators(A)
@@ -81,15 +81,26 @@ def solve(name: str, A: PETSc.Mat, b: PETSc.Vec, comm) -> dict:  # noqa: ANN001
     t0 = time.perf_counter()
     ksp.solve(b, x)
     dt = comm.allreduce(time.perf_counter() - t0, op=MPI.MAX)
+    mem = comm.allreduce(resident_MB() - mem0, op=MPI.SUM)  # while the solver (factors, hierarchy) lives
     r = b.duplicate()
     A.mult(x, r)
     r.axpy(-1.0, b)
-    out = {"iterations": ksp.getIterationNumber(), "converged": int(ksp.getConvergedReason() > 0),
-           "relative_residual": r.norm() / b.norm(), "time_s": dt,
-           "memory_growth_MB": comm.allreduce((resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - mem0) / 1024,
-                                              op=MPI.SUM)}
+    relres = r.norm() / b.norm()
+    # converged: KSP says so *and* the true residual is small (a singular preconditioner
+    # can make GMRES report convergence of the preconditioned residual at relres ~ 1)
+    out = {"iterations": ksp.getIterationNumber(), "ksp_reason": int(ksp.getConvergedReason()),
+           "converged": int(ksp.getConvergedReason() > 0 and relres <= 1e-8), "relative_residual": relres,
+           "time_s": dt, "solver_memory_MB": mem}
     ksp.destroy()
     return out
+
+
+def resident_MB() -> float:
+    """Current resident set of this process (MB), from /proc/self/statm."""
+    import os
+
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
 
 
 def write(rows: list[dict]) -> None:
@@ -109,18 +120,19 @@ def write(rows: list[dict]) -> None:
     lines = ["# Iterative solvers against MUMPS on a network tangent", "",
              f"Machine: {allrows[-1]['machine']}", "",
              "One solve of K x = -F at 1 % strain (benchmarks/iterative_solvers.py). Medians over n runs;",
-             "GMRES(100) to 1e-10 relative residual, at most 1000 iterations; memory: growth of the peak",
-             "resident set during the solve (summed over ranks; 0 when an earlier solve already peaked higher).",
+             "GMRES(100) to 1e-10 relative residual, at most 1000 iterations; converged: GMRES says so and",
+             "the true residual |K x - b| / |b| is below 1e-8; solver memory: growth of the resident set",
+             "while the solver object (factors or AMG hierarchy) is alive, summed over ranks.",
              "", "| network | cells | dofs | ranks | solver | n | iterations | converged | true rel. residual | "
-             "time (s) | time / MUMPS | memory growth (MB) |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "time (s) | time / MUMPS | solver memory (MB) |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for key, rs in groups.items():
         med = {k: float(np.median([float(r[k]) for r in rs])) for k in
-               ("iterations", "converged", "relative_residual", "time_s", "memory_growth_MB")}
+               ("iterations", "converged", "relative_residual", "time_s", "solver_memory_MB")}
         ref = groups.get(key[:4] + ("mumps LU",))
         ratio = med["time_s"] / float(np.median([float(r["time_s"]) for r in ref])) if ref else float("nan")
         lines.append(f"| {' | '.join(key)} | {len(rs)} | {med['iterations']:.0f} | "
                      f"{'yes' if med['converged'] >= 0.5 else 'no'} | {med['relative_residual']:.1e} | "
-                     f"{med['time_s']:.3g} | {ratio:.3g} | {med['memory_growth_MB']:.0f} |")
+                     f"{med['time_s']:.3g} | {ratio:.3g} | {med['solver_memory_MB']:.0f} |")
     (RESULTS / "iterative_solvers.md").write_text("\n".join(lines) + "\n")
 
 

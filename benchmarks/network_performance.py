@@ -53,8 +53,11 @@ def run_stretch(net, opts: TensileOptions, comm, folder: str) -> dict:  # noqa: 
     setup = time.perf_counter() - t_setup
     ev0 = event_times()
     t0 = time.perf_counter()
-    rows = test.run(folder)
-    wall = time.perf_counter() - t0
+    try:
+        rows = test.run(folder)
+    finally:
+        wall = time.perf_counter() - t0
+        test.close()  # collective; a dropped test would be freed at the next cleanup
     ev1 = event_times()
     nt = test.continuation.solver.timings
     split = {k: comm.allreduce(ev1[k] - ev0[k], op=MPI.MAX) for k in EVENTS}

@@ -104,10 +104,13 @@ def _stretch(args: argparse.Namespace) -> int:
                           fields=not args.no_fields, newton=newton_from_args(args))
     test = TensileTest(net, opts, source=args.network)
     with Progress(test.strains[-1], "stretch", enabled=not args.no_progress) as bar:
-        rows = test.run(args.out, resume=args.resume,
-                        progress=lambda lam, c: bar.update(lam, f"strain {lam:.4f}  steps {c['steps']}  "
-                                                           f"newton {c['newton_iterations']}  "
-                                                           f"fallbacks {c['fallbacks']}"))
+        try:
+            rows = test.run(args.out, resume=args.resume,
+                            progress=lambda lam, c: bar.update(lam, f"strain {lam:.4f}  steps {c['steps']}  "
+                                                               f"newton {c['newton_iterations']}  "
+                                                               f"fallbacks {c['fallbacks']}"))
+        finally:
+            test.close()
     from fenics_fibers.analysis.curves import critical_strain
 
     eps = critical_strain(rows)

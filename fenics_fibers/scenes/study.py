@@ -166,7 +166,10 @@ def _run_one(study: Study, run: StudyRun, out: Path, log) -> dict:  # noqa: ANN0
             last[0] = lam
             log(f"{run.name}: strain {lam:.3f}, steps {counters['steps']}, fallbacks {counters['fallbacks']}")
 
-    test.run(folder, resume=resume, progress=progress)
+    try:
+        test.run(folder, resume=resume, progress=progress)
+    finally:
+        test.close()
     return {"run": run.name, "status": "complete" + (" (resumed)" if resume else ""),
             "time": time.perf_counter() - t0}
 

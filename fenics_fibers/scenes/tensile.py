@@ -45,7 +45,7 @@ from fenics_fibers.problem import Constraint, StaticProblem
 from fenics_fibers.scenes.beads import BeadOptions, BeadProbes, choose_bead_centres, insert_beads
 from fenics_fibers.scenes.probes import LocalProbes, ProbeOptions
 from fenics_fibers.solver.continuation import Continuation, ContinuationOptions, SnapEvent
-from fenics_fibers.solver.newton import NewtonOptions
+from fenics_fibers.solver.newton import NewtonOptions, petsc_garbage_cleanup
 from fenics_fibers.solver.state import gather_dof_vector, gather_state, scatter_dof_vector, scatter_state
 from fenics_fibers.solver.tangent import Tangent
 
@@ -484,9 +484,21 @@ class TensileTest:
                 self._write_fields(out, index, strain)
             self._save(out, index + 1)
             self._write_tables(out)
+            # a collective point: free what Python dropped on this communicator
+            petsc_garbage_cleanup(self.comm)
             self.timings["records"] += time.perf_counter() - t2
         self._write_meta(out, status="complete")
         return self.rows
+
+    def close(self) -> None:
+        """Free the solver's PETSc objects (collective on the test's communicator).
+
+        Call it when the test is done (results stay readable); a test that is only
+        dropped is freed at the next collective cleanup, never from the garbage collector
+        (see :meth:`fenics_fibers.solver.newton.NewtonSolver.destroy`).
+        """
+        self.continuation.close()
+        petsc_garbage_cleanup(self.comm)
 
     def _write_fields(self, out: ResultFolder, index: int, strain: float) -> None:
         s = self.system

@@ -30,7 +30,8 @@ from fenics_fibers.problem import StaticProblem
 
 from petsc4py import PETSc  # noqa: E402
 
-__all__ = ["NewtonOptions", "NewtonResult", "NewtonSolver", "configure_direct_solver", "unique_prefix"]
+__all__ = ["NewtonOptions", "NewtonResult", "NewtonSolver", "configure_direct_solver", "petsc_garbage_cleanup",
+           "unique_prefix"]
 
 
 @dataclass
@@ -190,6 +191,12 @@ def _weak(method):  # noqa: ANN001, ANN202
         return m(*args)
 
     return call
+
+
+def petsc_garbage_cleanup(comm) -> None:  # noqa: ANN001
+    """Collectively destroy the PETSc objects Python has dropped on ``comm`` (petsc4py
+    defers their destruction on parallel communicators; see :meth:`NewtonSolver.destroy`)."""
+    PETSc.garbage_cleanup(comm)
 
 
 def unique_prefix(base: str) -> str:
@@ -368,11 +375,14 @@ class NewtonSolver:
         return NewtonResult(converged, it, self._reason, self._norms, list(self._history), dt, nfact)
 
     def destroy(self) -> None:
-        """Free the PETSc objects."""
-        self.snes.destroy()
+        """Free the PETSc objects (collective: call it on every rank at the same point).
 
-    def __del__(self) -> None:
-        try:
-            self.snes.destroy()
-        except Exception:  # pragma: no cover - interpreter shutdown
-            pass
+        There is deliberately no ``__del__`` doing this: Python's cyclic garbage collector
+        runs at different moments on different ranks, and destroying a SNES whose MUMPS
+        factorisation is alive is collective, so a destroy from ``__del__`` deadlocked a
+        two-rank run (measured: ``benchmarks/network_performance.py growth`` under
+        ``mpiexec -n 2`` hung in the third network, rank 0 in ``__del__``, rank 1 in a JIT
+        broadcast). An object that is only dropped is handed by petsc4py to PETSc's
+        delayed destruction and freed at the next :func:`petsc_garbage_cleanup`.
+        """
+        self.snes.destroy()
