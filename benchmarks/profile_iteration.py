@@ -28,6 +28,7 @@ def main() -> None:
     ap.add_argument("--strain", type=float, default=0.05)
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--solver", default="mumps")
+    ap.add_argument("--symmetric", action="store_true", help="LDL^T (MUMPS sym = 2) instead of LU")
     args = ap.parse_args()
     comm = MPI.COMM_WORLD
     net = generate_network(LatticeParameters(z=args.z, seed=1, **{**preset(args.preset), "radius": args.diameter / 2}))
@@ -38,7 +39,9 @@ def main() -> None:
     p.to_vec(p.x)
     times = {"residual": [], "jacobian": [], "factorization": [], "solve": []}
     prefix = unique_prefix("ffprof")
-    configure_direct_solver(prefix, args.solver)
+    configure_direct_solver(prefix, args.solver, symmetric=args.symmetric)
+    if args.symmetric:
+        p.A.setOption(PETSc.Mat.Option.SYMMETRIC, True)
     ksp = PETSc.KSP().create(comm)
     ksp.setOptionsPrefix(prefix)
     ksp.setOperators(p.A)
@@ -60,7 +63,8 @@ def main() -> None:
         times["solve"].append(time.perf_counter() - t)
     dofs = p.system.V.dofmap.index_map.size_global * p.system.V.dofmap.index_map_bs
     if comm.rank == 0:
-        print(f"| preset {args.preset} z {args.z} d {args.diameter} {args.element} | dofs {dofs} | ranks {comm.size} |")
+        print(f"| preset {args.preset} z {args.z} d {args.diameter} {args.element} | dofs {dofs} | ranks {comm.size} "
+              f"| {'LDL^T' if args.symmetric else 'LU'} |")
         print("| part | median (s) | first (s) |")
         print("|---|---|---|")
         for k, v in times.items():

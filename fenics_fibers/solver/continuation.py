@@ -51,6 +51,12 @@ class ContinuationOptions:
         easy_iterations: A step is easy if Newton took at most this many iterations.
         cut: Step reduction factor after a failure.
         cycle_cuts: Cuts tried after a 2-cycle/stagnation before the fallback.
+        slow_cuts: Cuts tried after Newton failures of kind ``slow`` (no progress while
+            the rotation cap shortens its steps) in a row, at steps no longer than
+            ``max_snap_step``, before the fallback. Such a failure usually means the step
+            is too large, but at a fold it recurs at every step size: on the paper network
+            (z = 5.0, d = 500 nm, 12-24 % strain) chains of 10-11 ``slow`` failures from
+            0.01 down to min_step took more time than all the descents after them.
         max_snap_step: In a cascade of snaps (right after a fallback) the next failed step
             goes to the fallback at once if it is at most this long; the steps of a cascade
             double up to it. It bounds the load interval one descent jumps over (the path
@@ -80,6 +86,7 @@ class ContinuationOptions:
     easy_iterations: int = 6
     cut: float = 0.5
     cycle_cuts: int = 2
+    slow_cuts: int = 2
     max_snap_step: float | None = 0.01
     predictor: str = "secant"
     fallback: str = "descent"
@@ -326,20 +333,32 @@ class Continuation:
         """
         p = self.problem
         res = energy_descent(p, self.descent, self.newton, tolerances=self.solver.tolerances)
+        self._rebased(res)
         self.counters["factorizations"] += res.factorizations
         fn, mn = p.residual_norms(p.b)
         self._record(StepRecord(self.counters["steps"], lam_from, lam_to, label, res.converged, res.iterations,
                                 res.reason, fn, mn, res.time, res.factorizations, res.energy_start, res.energy_end))
-        if res.converged or self.descent.method != "inertia" or res.reason not in (
+        hand = self.descent.handover
+        if res.converged or self.descent.method != "inertia" or hand == "none" or res.reason not in (
                 "stagnation", "max_iterations", "line_search"):
             return res, "descent"
-        lm = energy_descent(p, replace(self.descent, method="lm"), self.newton, tolerances=self.solver.tolerances)
+        lm = energy_descent(p, replace(self.descent, method=hand), self.newton, tolerances=self.solver.tolerances)
+        self._rebased(lm)
         self.counters["factorizations"] += lm.factorizations
         fn, mn = p.residual_norms(p.b)
-        self._record(StepRecord(self.counters["steps"], lam_from, lam_to, f"{label} (lm)", lm.converged,
+        self._record(StepRecord(self.counters["steps"], lam_from, lam_to, f"{label} ({hand})", lm.converged,
                                 lm.iterations, lm.reason, fn, mn, lm.time, lm.factorizations, lm.energy_start,
                                 lm.energy_end))
-        return replace(lm, iterations=res.iterations + lm.iterations, energy_start=res.energy_start), "descent + lm"
+        # energies in the terms of the first stage's starting base (each stage adds back its own rebases)
+        return replace(lm, iterations=res.iterations + lm.iterations, energy_start=res.energy_start,
+                       energy_end=lm.energy_end + (res.energy_end - lm.energy_start)), f"descent + {hand}"
+
+    def _rebased(self, res) -> None:  # noqa: ANN001
+        """Forget the predictors after a descent that moved the rotation base (their
+        rotation parts refer to the old base)."""
+        if res.rebases:
+            self._last_increment = None
+            self._rate = None
 
     def _fallback(self, lam_from: float, lam_to: float, start) -> bool:  # noqa: ANN001
         p = self.problem
@@ -389,7 +408,7 @@ class Continuation:
         # is a local minimum (the count above was that of the saddle it started from)
         self.last_negative_eigenvalues = 0
         self.snaps.append(SnapEvent(lam, lam, e0 - p.potential_energy(), res.iterations,
-                                    "stability" if method == "descent" else "stability + lm"))
+                                    "stability" if method == "descent" else method.replace("descent", "stability")))
 
     def advance_to(self, target: float, on_step: Callable[[float], None] | None = None) -> None:
         """Advance the load parameter to ``target`` (converged and polished there).
@@ -403,6 +422,7 @@ class Continuation:
         direction = 1.0 if target >= lam else -1.0
         fallbacks_here = 0
         cycle_cuts = 0  # cycle failures since the last fallback or 3 clean steps in a row
+        slow_cuts = 0  # "slow" failures in a row (since the last accepted step)
         clean = 0
         # a cascade goes on across record points: its state is kept between calls
         # streak > 0 right after fallbacks (folds come in cascades, avalanches);
@@ -435,9 +455,13 @@ class Continuation:
             method_cycle = self._last_reason in ("two_cycle", "stagnation") or (
                 self._last_reason == "slow" and cascade and step <= 2.0 * last_step * (1 + 1e-9))
             snapped = False
+            # a Newton that is "slow" at every step size is at a fold too
+            slow_fold = (self._last_reason == "slow" and slow_cuts >= o.slow_cuts
+                         and step <= (o.max_snap_step or np.inf) * (1 + 1e-9))
             # in a cascade of snaps, the next fold goes to the fallback at once
             if not ok and o.fallback == "descent" and (
-                    (method_cycle and (cycle_cuts >= o.cycle_cuts or cascade)) or step <= o.min_step * 1.0001):
+                    (method_cycle and (cycle_cuts >= o.cycle_cuts or cascade)) or slow_fold
+                    or step <= o.min_step * 1.0001):
                 e_before = self._energy_of(start)
                 ok = self._local_relaxation(lam, lam_to, start)
                 if ok:
@@ -446,7 +470,7 @@ class Continuation:
                 else:
                     ok = self._fallback(lam, lam_to, start)
                 fallbacks_here += 1
-                cycle_cuts = 0
+                cycle_cuts = slow_cuts = 0
                 snapped = ok
                 if ok:
                     streak = 2
@@ -469,6 +493,7 @@ class Continuation:
                 lam = lam_to
                 self.counters["steps"] += 1
                 clean += 1
+                slow_cuts = 0
                 if clean >= 3:  # crawling towards a fold with tiny steps does not reset the count
                     cycle_cuts = 0
                 if self._last_reason == "converged" and self.log and self.log[-1].method == "newton":
@@ -482,6 +507,10 @@ class Continuation:
             clean = 0
             if method_cycle:
                 cycle_cuts += 1
+            if self._last_reason != "slow":
+                slow_cuts = 0
+            elif step <= (o.max_snap_step or np.inf) * (1 + 1e-9):
+                slow_cuts += 1
             if step <= o.min_step * 1.0001:
                 break
             self.step = max(step * o.cut, o.min_step)

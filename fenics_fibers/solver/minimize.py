@@ -61,6 +61,16 @@ class DescentOptions:
         negative_curvature: When K is indefinite, also try a step along its direction of
             most negative curvature (inverse iteration with the shifted factorisation) and
             keep whichever trial has the lower energy.
+        rebase: Move the rotation base with the state once a rotation exceeds
+            ``AUTO_REBASE_ANGLE`` (``inertia``, ``qn`` and ``lm``; not with
+            ``rotation_update = "total"``).
+        handover: The method an ``inertia`` descent hands over to when it stagnates or
+            runs out of iterations (``lm``, ``qn`` or ``none``), from the state it reached.
+        qn_iterations: Accepted plus rejected steps of the ``qn`` method (each costs a
+            residual and a solve, not a factorisation).
+        qn_memory: Correction pairs kept by ``qn`` (L-BFGS memory).
+        qn_refresh: ``qn`` re-factorises its preconditioner after at most this many steps
+            (earlier after a poor line search).
     """
 
     method: str = "inertia"
@@ -71,6 +81,11 @@ class DescentOptions:
     perturbations: int = 3
     perturbation: float = 1e-3
     negative_curvature: bool = True
+    handover: str = "lm"
+    rebase: bool = True
+    qn_iterations: int = 4000
+    qn_memory: int = 10
+    qn_refresh: int = 20
 
 
 @dataclass
@@ -82,13 +97,19 @@ class DescentResult:
         iterations: Steps tried (accepted and rejected).
         accepted: Accepted steps.
         energy_start: Potential at the start (uN um).
-        energy_end: Potential at the end (uN um).
+        energy_end: Potential at the end (uN um), in the terms of the starting rotation
+            base: a rebase on the way changes the discrete potential (the rotation
+            interpolation, and the work of applied moments, which is measured from the
+            base), and that jump is added back, so ``energy_start - energy_end`` is the sum
+            of the drops within each base.
         negative_eigenvalues: Negative pivots of K at the end (-1 if not checked).
         reason: ``converged``, ``max_iterations``, ``saddle``, ``stagnation`` (inertia
             descent: no energy decrease beyond round-off), ``line_search`` or
             ``linear_solver``.
         time: Wall time (s).
         factorizations: Factorisations done.
+        history: Scaled residual after each accepted step.
+        rebases: Rotation rebases done on the way (see ``DescentOptions.rebase``).
     """
 
     converged: bool
@@ -101,6 +122,7 @@ class DescentResult:
     time: float
     factorizations: int = 0
     history: list[float] = field(default_factory=list)
+    rebases: int = 0
 
 
 _DEBUG = False
@@ -268,9 +290,11 @@ def energy_descent(problem: StaticProblem, options: DescentOptions | None = None
         return _lm_descent(problem, o, newton, tolerances)
     if o.method.startswith("tao"):
         return _tao_descent(problem, o, newton or NewtonOptions(), tolerances)
+    if o.method == "qn":
+        return _qn_descent(problem, o, newton or NewtonOptions(), tolerances)
     from fenics_fibers.errors import InputError
 
-    raise InputError("unknown descent method (use inertia or lm)", field="descent.method", value=o.method)
+    raise InputError("unknown descent method (use inertia, qn or lm)", field="descent.method", value=o.method)
 
 
 class _Context:
@@ -283,6 +307,9 @@ class _Context:
         s = problem.system
         nv = s.nm.num_owned_vertices
         self.rot_dofs = s.vertex_dofs[:nv, 3:] if s.has_rotations else None
+        self.allow_rebase = True
+        self.rebases = 0
+        self.offset = 0.0  # potential lost or gained by rebases (see DescentResult.energy_end)
 
     def tol(self) -> tuple[float, float]:
         if self.tolerances is not None:
@@ -298,6 +325,31 @@ class _Context:
         fn, mn = p.residual_norms(p.b)
         tf, tm = self.tol()
         return p.potential_energy(), max(fn / tf, mn / tm)
+
+    def rebase(self, x: PETSc.Vec) -> bool:
+        """Rebase the rotations at x once the largest exceeds ``AUTO_REBASE_ANGLE``.
+
+        A slide can rotate fibers by several radians; the rotation-vector parametrisation
+        around a base that far away is strongly nonlinear (the Newton model then
+        overshoots every other step), so the descent moves the base with the state.
+        The discrete energy changes slightly with the base: the caller re-evaluates it.
+
+        Returns:
+            Whether the base was moved (x then holds the new unknown).
+        """
+        from fenics_fibers.physics.beam import AUTO_REBASE_ANGLE
+
+        p = self.p
+        s = p.system
+        if not self.allow_rebase or not s.has_rotations or s.rotation_update == "total":
+            return False
+        p.from_vec(x)
+        if s.max_rotation() <= AUTO_REBASE_ANGLE:
+            return False
+        s.rebase()
+        p.to_vec(x)
+        self.rebases += 1
+        return True
 
     def metric(self, A: PETSc.Mat, D: PETSc.Vec) -> None:
         """D = |diag A| on free rows (floored), 0 on prescribed rows."""
@@ -407,7 +459,7 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
         if mu > INERTIA_TOLERANCE and o.negative_curvature:
             nc = _negative_curvature(ksp, A, D, F, problem, ctx, o)
         ksp.destroy()
-        ctx.cap(dx, o.max_rotation_step)
+        capf = ctx.cap(dx, o.max_rotation_step)
         slope = F.dot(dx)  # directional derivative of the energy (< 0: descent)
         alpha = 1.0
         ok = False
@@ -437,8 +489,13 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
             break
         trial.copy(x)
         if _DEBUG:
-            print(f"  it {it} mu {mu:.1e} alpha {alpha:.3g} dE {e_trial - energy:.3e} scaled {s_trial:.3e}", flush=True)
+            print(f"  it {it} rot {problem.system.max_rotation():.2f} mu {mu:.1e} cap {capf:.3g} alpha {alpha:.3g} dE {e_trial - energy:.3e} scaled {s_trial:.3e}", flush=True)
         energy, scaled = e_trial, s_trial
+        if o.rebase and ctx.rebase(x):
+            e_old = energy
+            energy, scaled = ctx.evaluate(x)
+            ctx.offset += e_old - energy
+            energies = []  # the discrete energy changes with the base
         problem.jacobian(x, A)
         accepted += 1
         history.append(scaled)
@@ -452,8 +509,231 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
     problem.from_vec(x)
     problem.residual(x, F)
     B.destroy()
-    return DescentResult(reason == "converged", it, accepted, e_start, energy, neg if reason != "converged" else 0,
-                         reason, time.perf_counter() - t0, fact, history)
+    return DescentResult(reason == "converged", it, accepted, e_start, energy + ctx.offset, neg if reason != "converged" else 0,
+                         reason, time.perf_counter() - t0, fact, history, ctx.rebases)
+
+
+def _shifted_factorization(A: PETSc.Mat, B: PETSc.Mat, D: PETSc.Vec, mu: float, mu0: float, prefix: str,
+                           comm) -> tuple[PETSc.KSP | None, float, int, int]:  # noqa: ANN001
+    """Factorise B = A + mu D (LDL^T) for the smallest mu of mu, mu0, 10 mu0, ... that is positive definite.
+
+    A first try at ``mu = INERTIA_TOLERANCE`` (K itself, up to round-off) also gives the
+    inertia of K.
+
+    Returns:
+        ``(ksp, mu, negative eigenvalues of K, factorisations)``; ksp is None if no shift up
+        to 1e12 gives a positive definite matrix; the count is -1 if K itself was not tried.
+    """
+    neg, fact = -1, 0
+    while True:
+        A.copy(B, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+        if mu > 0:
+            shifted = A.getDiagonal()
+            shifted.axpy(mu, D)
+            B.setDiagonal(shifted)
+        ksp = PETSc.KSP().create(comm)
+        ksp.setOptionsPrefix(prefix)
+        ksp.setOperators(B)
+        ksp.setFromOptions()
+        try:
+            ksp.setUp()
+            failed = ksp.getPC().getFailedReason() != 0
+            n_neg = int(ksp.getPC().getFactorMatrix().getMumpsInfog(12)) if not failed else 1
+        except PETSc.Error:
+            failed, n_neg = True, 1
+        fact += 1
+        if not failed and n_neg == 0:
+            return ksp, mu, 0 if mu == INERTIA_TOLERANCE else neg, fact
+        ksp.destroy()
+        if mu == INERTIA_TOLERANCE and not failed:
+            neg = n_neg
+        mu = mu0 if mu == INERTIA_TOLERANCE else 10.0 * mu
+        if mu > 1e12:
+            return None, mu, neg, fact
+
+
+def _qn_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOptions,
+                tolerances) -> DescentResult:  # noqa: ANN001
+    r"""Preconditioned L-BFGS on the energy, the preconditioner a factorised shifted tangent.
+
+    With :math:`H_0 = (K(x_r) + \mu D)^{-1}` (the inertia shift of :func:`_inertia_descent`,
+    factorised at the refresh point :math:`x_r`) the two-loop recursion over the last
+    ``qn_memory`` pairs :math:`(s_i, y_i) = (x_{i+1} - x_i, F_{i+1} - F_i)` gives the step
+    direction; an Armijo backtracking line search on :math:`\Pi` accepts it. A step costs
+    one residual and one solve with the stored factorisation, not a factorisation:
+    on a long slide of a floppy network (where the stiff, stretching part of :math:`K`
+    barely changes and the soft part is what the pairs learn) this is 5-10 times cheaper
+    per step than the Newton-type descents. The preconditioner is re-factorised after
+    ``qn_refresh`` steps, after a line search that had to backtrack more than twice, and
+    whenever the residual passes Newton's test (there the fresh factorisation is also the
+    stability check: with no shift the tangent is positive definite, a local minimum).
+    """
+    ctx = _Context(problem, nopt, tolerances)
+    comm = problem.comm
+    t0 = time.perf_counter()
+    x, F, A = problem.x, problem.b, problem.A
+    problem.apply_constraints(x)
+    trial, D, q = x.duplicate(), x.duplicate(), x.duplicate()
+    prefix = unique_prefix("ffqn")
+    configure_direct_solver(prefix, nopt.linear_solver, symmetric=True)
+    energy, scaled = ctx.evaluate(x)
+    e_start = energy
+    g = F.copy()
+    problem.jacobian(x, A)
+    ctx.metric(A, D)
+    B = A.duplicate(copy=True)
+    B.setOption(PETSc.Mat.Option.SYMMETRIC, True)
+    pairs: list[tuple[PETSc.Vec, PETSc.Vec, float]] = []
+    ksp = None
+    mu = INERTIA_TOLERANCE
+    refresh, since = True, 0
+    it = accepted = fact = perturbed = 0
+    neg = -1
+    reason = "max_iterations"
+    history, energies = [scaled], [energy]
+
+    def forget() -> None:
+        for s_, y_, _ in pairs:
+            s_.destroy()
+            y_.destroy()
+        pairs.clear()
+
+    while it < o.qn_iterations:
+        if refresh:
+            if ksp is not None:
+                ksp.destroy()
+            if since > 0:
+                problem.jacobian(x, A)
+            ksp, mu, neg_k, f = _shifted_factorization(A, B, D, INERTIA_TOLERANCE, o.mu0, prefix, comm)
+            fact += f
+            if ksp is None:
+                reason = "linear_solver"
+                break
+            if neg_k >= 0:
+                neg = neg_k
+            refresh, since = False, 0
+        if scaled <= 1.0:
+            if since > 0:  # the inertia at x is not known yet
+                refresh = True
+                continue
+            if mu == INERTIA_TOLERANCE:
+                reason = "converged"
+                break
+            # an equilibrium with an indefinite tangent: leave the saddle along a kick
+            if perturbed >= o.perturbations:
+                reason = "saddle"
+                break
+            perturbed += 1
+            _perturb(problem, x, o.perturbation * 10 ** (perturbed - 1) * problem.length_scale, perturbed)
+            energy, scaled = ctx.evaluate(x)
+            F.copy(g)
+            forget()
+            refresh, since = True, 1
+            continue
+        it += 1
+        # two-loop recursion: d = -H g
+        g.copy(q)
+        alphas = []
+        for s_, y_, rho in reversed(pairs):
+            a = rho * s_.dot(q)
+            q.axpy(-a, y_)
+            alphas.append(a)
+        ksp.solve(q, trial)
+        trial.copy(q)
+        for (s_, y_, rho), a in zip(pairs, reversed(alphas)):
+            b = rho * y_.dot(q)
+            q.axpy(a - b, s_)
+        q.scale(-1.0)
+        q.array_w[problem.constrained] = 0.0
+        slope = g.dot(q)
+        if not slope < 0 and pairs:  # the memory spoils the direction: start it afresh
+            forget()
+            ksp.solve(g, q)
+            q.scale(-1.0)
+            slope = g.dot(q)
+        ctx.cap(q, o.max_rotation_step)
+        slope = g.dot(q)
+        alpha, ok, cuts = 1.0, False, 0
+        for cuts in range(30):
+            x.copy(trial)
+            trial.axpy(alpha, q)
+            e_trial, s_trial = ctx.evaluate(trial)
+            roundoff = 1e-12 * max(abs(energy), abs(e_start), 1e-300)
+            if abs(e_trial - energy) <= roundoff:
+                ok = s_trial < scaled
+            else:
+                ok = slope < 0 and e_trial <= energy + 1e-4 * alpha * slope
+            if ok:
+                break
+            alpha *= 0.5
+        if mu > INERTIA_TOLERANCE and since == 0 and o.negative_curvature:
+            # an indefinite tangent: also try its direction of most negative curvature
+            nc = _negative_curvature(ksp, A, D, g, problem, ctx, o)
+            if nc is not None:
+                e_nc, s_nc, vec = nc
+                if e_nc < energy - 1e-12 * abs(energy) and (not ok or e_nc < e_trial):
+                    vec.copy(trial)
+                    e_trial, s_trial, ok = e_nc, s_nc, True
+                    forget()
+                vec.destroy()
+            if ok:
+                ctx.evaluate(trial)  # the residual of the accepted trial back in F
+        if not ok:
+            problem.residual(x, F)
+            if since > 0 or pairs:  # a stale preconditioner or memory: refresh, then retry
+                forget()
+                refresh = True
+                continue
+            reason = "line_search"
+            break
+        s_new = trial.copy()
+        s_new.axpy(-1.0, x)
+        y_new = F.copy()
+        y_new.axpy(-1.0, g)
+        sy = s_new.dot(y_new)
+        if sy > 1e-14 * s_new.norm() * y_new.norm():
+            pairs.append((s_new, y_new, 1.0 / sy))
+            if len(pairs) > o.qn_memory:
+                s_old, y_old, _ = pairs.pop(0)
+                s_old.destroy()
+                y_old.destroy()
+        else:
+            s_new.destroy()
+            y_new.destroy()
+        trial.copy(x)
+        F.copy(g)
+        if o.rebase and ctx.rebase(x):
+            e_old = e_trial
+            e_trial, s_trial = ctx.evaluate(x)
+            ctx.offset += e_old - e_trial
+            F.copy(g)
+            forget()
+            refresh = True
+            energies = []
+        if _DEBUG:
+            print(f"  qn {it} mu {mu:.1e} alpha {alpha:.3g} dE {e_trial - energy:.3e} scaled {s_trial:.3e}", flush=True)
+        energy, scaled = e_trial, s_trial
+        accepted += 1
+        since += 1
+        history.append(scaled)
+        energies.append(energy)
+        if since >= o.qn_refresh or cuts > 2:
+            refresh = True
+        window = 5 * STAGNATION_WINDOW
+        if scaled > 1.0 and len(energies) > window and \
+                energies[-window - 1] - energy <= STAGNATION_DROP * max(abs(energy), abs(e_start)):
+            reason = "stagnation"
+            break
+    forget()
+    if ksp is not None:
+        ksp.destroy()
+    problem.from_vec(x)
+    problem.residual(x, F)
+    for v in (trial, D, q, g):
+        v.destroy()
+    B.destroy()
+    return DescentResult(reason == "converged", it, accepted, e_start, energy + ctx.offset, 0 if reason == "converged" else neg,
+                         reason, time.perf_counter() - t0, fact, history, ctx.rebases)
 
 
 def _tao_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOptions,
@@ -535,6 +815,7 @@ def _lm_descent(problem: StaticProblem, options: DescentOptions | None = None,
     """
     o = options or DescentOptions()
     nopt = newton or NewtonOptions()
+    ctx = _Context(problem, nopt, tolerances)
     comm = problem.comm
     t0 = time.perf_counter()
     x, F, A = problem.x, problem.b, problem.A
@@ -639,6 +920,10 @@ def _lm_descent(problem: StaticProblem, options: DescentOptions | None = None,
         if good:
             trial.copy(x)
             energy, scaled = e_trial, s_trial
+            if o.rebase and ctx.rebase(x):
+                e_old = energy
+                energy, scaled = evaluate(x)
+                ctx.offset += e_old - energy
             problem.jacobian(x, A)
             accepted += 1
             mu *= max(1.0 / 3.0, 1.0 - (2.0 * rho - 1.0) ** 3)
@@ -654,5 +939,5 @@ def _lm_descent(problem: StaticProblem, options: DescentOptions | None = None,
     ksp.destroy()
     if B is not None:
         B.destroy()
-    return DescentResult(reason == "converged", it, accepted, e_start, energy, neg, reason,
-                         time.perf_counter() - t0, fact, history)
+    return DescentResult(reason == "converged", it, accepted, e_start, energy + ctx.offset, neg, reason,
+                         time.perf_counter() - t0, fact, history, ctx.rebases)

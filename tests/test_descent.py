@@ -1,0 +1,125 @@
+"""The energy descents on their own, and the continuation's rule for folds where Newton is
+``slow`` at every step size.
+
+Each descent starts from the straight beam under the full roll-up moment (one turn,
+2 pi EI/L): it must slide through 2 pi of rotation to the exact circle, moving the
+rotation base on the way. The quasi-Newton descent must also land on the frame's
+inverted state past its limit load, which the arc-length method reaches independently.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from fenics_fibers._mpi import MPI
+from fenics_fibers.problem import Constraint, NodalLoad, StaticProblem
+from fenics_fibers.solver.continuation import Continuation, ContinuationOptions
+from fenics_fibers.solver.minimize import DescentOptions, energy_descent, negative_eigenvalue_count
+from fenics_fibers.solver.newton import NewtonOptions
+
+_PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "hard_cases.py"
+_spec = importlib.util.spec_from_file_location("fenics_fibers_hard_cases_d", _PATH)
+H = importlib.util.module_from_spec(_spec)
+sys.modules[_spec.name] = H
+_spec.loader.exec_module(H)
+
+SELF = MPI.COMM_SELF
+
+
+def _rollup_problem(turns: float, N: int = 20, r: float = 0.1):  # noqa: ANN202
+    M0 = 2 * math.pi * H.Section(r).EI / H.LENGTH
+    net, system = H._beam(N, r, H.P1P1, SELF, "auto", direction=(1.0, 0.0, 0.0))
+    problem = StaticProblem(system, [Constraint("root", range(6)), Constraint("all", ["uz", "rx", "ry"])],
+                            [NodalLoad("tip", moment=lambda lam: (0.0, 0.0, lam * M0))])
+    problem.set_load(turns)
+    problem.to_vec(problem.x)
+    return net, system, problem
+
+
+@pytest.mark.parametrize("method", ["inertia", "qn", "lm"])
+def test_descent_slides_a_straight_beam_into_the_exact_circle(method):
+    net, system, problem = _rollup_problem(1.0)
+    res = energy_descent(problem, DescentOptions(method=method), NewtonOptions(**H.NEWTON))
+    assert res.converged, res.reason
+    assert res.rebases >= 1  # the tip turns by 2 pi: the base moved with the state
+    assert res.energy_end < res.energy_start  # the drops within each base add up
+    # the circle's bending energy M^2 L / (2 EI) = 2 pi^2 EI / L
+    EI = H.Section(0.1).EI
+    assert system.total_energy() == pytest.approx(2 * math.pi**2 * EI / H.LENGTH, rel=1e-8)
+    tip = system.nodal_values(net.groups["tip"])[0]
+    closure = np.linalg.norm(np.array([H.LENGTH, 0.0, 0.0]) + tip[:3]) / H.LENGTH
+    assert closure < 1e-8  # exact: 0, the tip is back at the root
+    th = system.total_rotation()[:, 2]
+    rel = (np.diff(th) + math.pi) % (2 * math.pi) - math.pi
+    # the descents stop once the residual passes Newton's test: the inertia and qn descents
+    # end on a Newton-like step and land within 1e-11 rad; LM, linear at its end, 1.4e-8
+    # (measured); 1e-7 rad is a moment residual of ~1e-7 EI/L, about Newton's tolerance
+    assert abs(th[0] + rel.sum() - 2 * math.pi) < (1e-7 if method == "lm" else 1e-9)
+
+
+def test_descent_without_rebase_keeps_the_base():
+    _, _, problem = _rollup_problem(0.5)
+    res = energy_descent(problem, DescentOptions(rebase=False), NewtonOptions(**H.NEWTON))
+    assert res.converged and res.rebases == 0
+
+
+def test_quasi_newton_descent_lands_on_the_inverted_frame_of_the_arc_length_method():
+    target = 1.2  # P_truss, past the limit load (1.179 P_truss at N = 8)
+    arc = H.frame_arclength(8, comm=SELF, target_load=target)
+    v_arc = -arc.extra["records"][-1].values["v"]
+    problem, _ = H._frame_problem(8, SELF)
+    problem.set_load(target)
+    problem.to_vec(problem.x)
+    res = energy_descent(problem, DescentOptions(method="qn"), NewtonOptions(**H.NEWTON))
+    assert res.converged, res.reason
+    # far fewer factorisations than steps: the preconditioner is reused
+    assert res.factorizations < res.iterations / 2
+    v = -float(problem.system.nodal_values([1])[0, 1])
+    assert abs(v - v_arc) < 1e-6 * v_arc, (v, v_arc)
+    assert negative_eigenvalue_count(problem) == 0
+
+
+def _fold_run(slow_cuts: int, monkeypatch) -> tuple[list[float], Continuation]:  # noqa: ANN001
+    """A continuation whose Newton is ``slow`` at every step size below the load 0.005 (a
+    fold that no step passes); the fallback is replaced by a plain converged Newton and
+    records the step it was called with."""
+    problem, _ = H._frame_problem(4, SELF)
+    cont = Continuation(problem, NewtonOptions(**H.NEWTON),
+                        ContinuationOptions(initial_step=0.01, slow_cuts=slow_cuts, check_stability=False))
+    real = Continuation._newton
+    steps: list[float] = []
+
+    def newton(self, lam_from, lam_to, tight=False):  # noqa: ANN001, ANN202
+        if not tight and lam_from < 0.005:
+            self._last_reason, self._last_iterations = "slow", 8
+            return False
+        return real(self, lam_from, lam_to, tight)
+
+    def fallback(self, lam_from, lam_to, start):  # noqa: ANN001, ANN202
+        steps.append(lam_to - lam_from)
+        return real(self, lam_from, lam_to, True)
+
+    monkeypatch.setattr(Continuation, "_newton", newton)
+    monkeypatch.setattr(Continuation, "_fallback", fallback)
+    try:
+        cont.advance_to(0.02)
+    finally:
+        cont.close()
+    assert problem.lam == pytest.approx(0.02)
+    return steps, cont
+
+
+def test_a_fold_where_newton_is_slow_at_every_step_goes_to_the_fallback_after_slow_cuts(monkeypatch):
+    steps, _ = _fold_run(2, monkeypatch)
+    # 0.01, 0.005 and 0.0025 fail (all at most max_snap_step): the third goes to the fallback
+    assert steps[0] == pytest.approx(0.0025)
+    assert min(steps) > 1e-3  # never cut down to min_step
+    # the old rule (no limit on slow cuts) halves down to min_step first
+    steps_old, _ = _fold_run(10**6, monkeypatch)
+    assert steps_old[0] == pytest.approx(ContinuationOptions().min_step)
