@@ -25,7 +25,7 @@ Usage::
     .venv/bin/python benchmarks/cascade_rules.py                 # p6 network, 35 -> 42.5 %
     .venv/bin/python benchmarks/cascade_rules.py --repeat 3 --variants current "no slow rule"
 
-Writes ``results/cascade_rules.md`` and ``.csv``. Costs are process CPU time (robust to
+Writes ``results/cascade_rules_c<cells>.md`` and ``.csv``. Costs are process CPU time (robust to
 other jobs on the cores) and wall time of ``TensileTest.run`` from the checkpoint.
 Units: strain dimensionless, stress MPa, energy uN um.
 """
@@ -146,8 +146,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))
     ap.add_argument("--repeat", type=int, default=1)
     ap.add_argument("--work", default=str(HERE / "results" / "cascade_rules_work"))
-    ap.add_argument("--out", default=str(HERE / "results" / "cascade_rules"))
+    ap.add_argument("--out", default=None, help="output stem (default results/cascade_rules_c<cells>)")
     args = ap.parse_args(argv)
+    if args.out is None:
+        args.out = str(HERE / "results" / f"cascade_rules_c{args.cells}")
     comm = MPI.COMM_WORLD
     net = network(args)
     start = checkpoint(args, net, comm)
