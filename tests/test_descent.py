@@ -123,3 +123,23 @@ def test_a_fold_where_newton_is_slow_at_every_step_goes_to_the_fallback_after_sl
     # the old rule (no limit on slow cuts) halves down to min_step first
     steps_old, _ = _fold_run(10**6, monkeypatch)
     assert steps_old[0] == pytest.approx(ContinuationOptions().min_step)
+
+
+def test_lm_takes_a_larger_shift_when_the_shifted_tangent_is_singular():
+    """A two-bar truss with a middle node in each bar: at the straight reference state the
+    middle nodes have no transverse stiffness, so K is singular and LM started with no
+    shift (mu0 = 0) meets a failed factorisation first. It must raise the shift on a fresh
+    solver and go on (it used to stop with ``linear_solver``), converging under tension
+    (apex pulled up: geometric stiffness holds the middle nodes)."""
+    a, h, r = H.FRAME["a"], H.FRAME["h"], H.FRAME["r"]
+    p0, _, _ = H.truss_limit(a, h, H.Section(r).EA)
+    _, system = H._two_bar(2, r, SELF, model="truss")
+    problem = StaticProblem(system, [Constraint("supports", ["ux", "uy", "uz"])],
+                            [NodalLoad("apex", force=lambda lam: (0.0, -lam * p0, 0.0))])
+    problem.set_load(-0.5)
+    problem.to_vec(problem.x)
+    res = energy_descent(problem, DescentOptions(method="lm", mu0=0.0), NewtonOptions(**H.NEWTON))
+    assert res.converged, res.reason
+    assert res.factorizations > res.accepted  # the failed factorisation is counted
+    # the apex rises: tension in both bars
+    assert float(system.nodal_values([1])[0, 1]) > 0

@@ -891,11 +891,26 @@ def _lm_descent(problem: StaticProblem, options: DescentOptions | None = None,
         ksp.setOperators(B)
         F.copy(trial)
         trial.scale(-1.0)
-        ksp.solve(trial, dx)
+        try:
+            ksp.solve(trial, dx)
+            failed = ksp.getConvergedReason() < 0
+        except PETSc.Error:
+            failed = True
         fact += 1
-        if ksp.getConvergedReason() < 0:
-            reason = "linear_solver"
-            break
+        if failed:
+            # K + mu D singular (a small mu on an indefinite tangent; measured on the
+            # paper network, z 5.0, d 500 nm, 40 %): a larger shift, on a fresh KSP (a
+            # failed factorisation cannot be reused)
+            ksp.destroy()
+            ksp = PETSc.KSP().create(comm)
+            ksp.setOptionsPrefix(prefix)
+            ksp.setFromOptions()
+            mu = max(mu * nu, 1e-8)
+            nu *= 2.0
+            if mu > 1e12:
+                reason = "linear_solver"
+                break
+            continue
         if o.max_rotation_step and rot_dofs is not None and len(rot_dofs):
             rmax = float(np.max(np.linalg.norm(dx.array_r[rot_dofs], axis=1)))
         else:
