@@ -222,11 +222,14 @@ def test_frame_arc_length_two_ranks_equal_one_rank():
     assert all(np.array_equal(lams[0], x) for x in lams)
 
 
-def test_load_control_past_buckling_ends_on_the_stable_branch():
+@pytest.mark.parametrize("N", [16, 32])
+def test_load_control_past_buckling_ends_on_the_stable_branch(N):
     """Load control asked for 2 and 2.5 P_cr in one step each converges on the straight
     (unstable) branch; the stability check at the target finds the negative eigenvalues,
-    descends to the buckled state, and reports the state it keeps (0 negative)."""
-    res = H.postbuckling(16, eps=1e-4, comm=SELF, method="newton")
+    descends to the buckled state, and reports the state it keeps (0 negative). N = 32
+    failed (the descent stalled on the near-neutral rotation of the buckled plane) until
+    the descents rebased the rotations (docs/solver.md)."""
+    res = H.postbuckling(N, eps=1e-4, comm=SELF, method="newton")
     for lam in (2.0, 2.5):
         assert res.extra["negative"][lam] == 0
         # the buckled state: the elastica's tip rotation (discretisation error of N = 16)
