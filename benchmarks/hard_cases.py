@@ -666,12 +666,11 @@ def summary(rows: list[CaseResult]) -> list[str]:
            "- Post-buckling by load control: Newton converges to the *unstable* straight branch (the",
            "  tangent has two negative eigenvalues, one per bending plane of the round section); the",
            "  stability check at the target then descends to the buckled state (N = 16: 0 negative",
-           "  eigenvalues after it). For N = 32 that descent does not finish: the buckled column of a",
-           "  round section has a near-neutral azimuthal mode (rotation of the buckled plane about the",
-           "  load axis, held only by the eps imperfection: smallest eigenvalue 1e-10 of the largest),",
-           "  and it is curved, so Newton steps along it overshoot; the descent reaches the right tip",
-           "  rotation (2.17390 rad against 2.17385) but not the residual tolerance, and the engine",
-           "  says so (the FAILED row). docs/solver.md has the measurements.",
+           "  eigenvalues after it, N = 32 too). The N = 32 descent crosses a near-neutral azimuthal",
+           "  mode (rotation of the buckled plane about the load axis, held only by the eps",
+           "  imperfection: smallest eigenvalue 1e-10 of the largest); it finishes since the descents",
+           "  rebase the rotations past 1 rad (before that it stalled above the tolerance and this",
+           "  row said FAILED). docs/solver.md has the measurements.",
            "  Arc length follows the stable post-buckled branch (no negative eigenvalue)."]
     arcs = {r.case: r for r in rows if r.case.startswith("4b") and r.method == "arc length"}
     r16 = next((r for c, r in arcs.items() if "N=16/" in c), None)
