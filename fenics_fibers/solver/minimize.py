@@ -404,33 +404,12 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
         mu = INERTIA_TOLERANCE if mu_last <= INERTIA_TOLERANCE else mu_last / 10.0
         if mu < o.mu0 * 1e-3:
             mu = INERTIA_TOLERANCE
-        while True:
-            A.copy(B, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
-            if mu > 0:
-                shifted = A.getDiagonal()
-                shifted.axpy(mu, D)
-                B.setDiagonal(shifted)
-            ksp = PETSc.KSP().create(comm)
-            ksp.setOptionsPrefix(prefix)
-            ksp.setOperators(B)
-            ksp.setFromOptions()
-            try:
-                ksp.setUp()
-                failed = ksp.getPC().getFailedReason() != 0
-                n_neg = int(ksp.getPC().getFactorMatrix().getMumpsInfog(12)) if not failed else 1
-            except PETSc.Error:
-                failed, n_neg = True, 1
-            fact += 1
-            if not failed and n_neg == 0:
-                break
-            ksp.destroy()
-            if mu == INERTIA_TOLERANCE and not failed:
-                neg = n_neg  # inertia of K (up to round-off)
-            mu = o.mu0 if mu == INERTIA_TOLERANCE else 10.0 * mu
-            if mu > 1e12:
-                reason = "linear_solver"
-                break
-        if reason == "linear_solver":
+        ksp, mu, neg_k, f = _shifted_factorization(A, B, D, mu, o.mu0, prefix, comm)
+        fact += f
+        if neg_k >= 0:
+            neg = neg_k  # inertia of K (up to round-off)
+        if ksp is None:
+            reason = "linear_solver"
             break
         if mu == INERTIA_TOLERANCE:
             neg = 0
