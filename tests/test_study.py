@@ -53,3 +53,23 @@ def test_tiny_study_end_to_end(tmp_path):
     # starting again skips the completed runs
     again = run_study(study, tmp_path, quiet=True)
     assert all("skipped" in s["status"] for s in again)
+
+
+def test_report_only_tables_the_completed_runs_and_runs_nothing(tmp_path, capsys):
+    from fenics_fibers.cli import main
+
+    grid = ('[study]\npreset = "tiny"\nz = [3.7]\ndiameter = [{d}]\nseeds = [1]\nprobes = [2]\n'
+            'max_strain = 0.05\nrecord_every = 0.05\nfields = false\n')
+    part, full = tmp_path / "part.toml", tmp_path / "full.toml"
+    part.write_text(grid.format(d="0.2"))
+    full.write_text(grid.format(d="0.2, 0.3"))
+    out = tmp_path / "out"
+    assert main(["study", str(part), "--out", str(out), "--quiet", "--no-figures"]) == 0
+    capsys.readouterr()
+    assert main(["study", str(full), "--out", str(out), "--report-only", "--no-figures"]) == 0
+    text = capsys.readouterr().out
+    assert "z3.7_d0.3_s1: not complete" in text and "z3.7_d0.2_s1: complete" in text
+    assert not (out / "runs" / "z3.7_d0.3_s1").exists()  # nothing was run
+    assert {r["run"] for r in read_csv(out / "summary" / "global.csv")} == {"z3.7_d0.2_s1"}
+    # a folder without runs is an input error, not an empty report
+    assert main(["study", str(full), "--out", str(tmp_path / "empty"), "--report-only"]) == 2

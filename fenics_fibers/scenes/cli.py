@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from fenics_fibers.cli import add_radius_options, echo, positive, radius_from_args, register
 from fenics_fibers.errors import InputError
@@ -150,6 +151,9 @@ def _study_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.add_argument("--no-figures", action="store_true", help="tables only")
+    p.add_argument("--report-only", action="store_true",
+                   help="run nothing: write the tables and figures of the runs already complete in --out "
+                   "(for example while other runs of the grid are still going)")
     p.set_defaults(func=_study)
 
 
@@ -157,7 +161,20 @@ def _study(args: argparse.Namespace) -> int:
     from fenics_fibers.scenes.study import load_study, run_study
 
     study = load_study(args.study)
-    status = run_study(study, args.out, quiet=args.quiet)
+    if args.report_only:
+        from fenics_fibers.analysis.study import collect_runs, summarize_study
+
+        status = []
+        if not (Path(args.out) / "runs").is_dir():
+            raise InputError("no runs in this output folder (run the study first)", file=args.out,
+                             field="--report-only")
+        if _is_root():
+            summarize_study(study, args.out)
+            done = {r["run"] for r in collect_runs(study, Path(args.out))}
+            status = [{"run": r.name, "status": "complete" if r.name in done else "not complete (left out)"}
+                      for r in study.runs()]
+    else:
+        status = run_study(study, args.out, quiet=args.quiet)
     if _is_root():
         if not args.no_figures:
             try:
