@@ -68,8 +68,15 @@ def main() -> None:
         ev = {d: v for d, v in eps_vals(z).items() if np.isfinite(v)}
         if len(ev) >= 2:
             ds = sorted(ev)
-            trend = "earlier for thicker" if all(ev[a] >= ev[b] for a, b in zip(ds, ds[1:])) else "not monotonic"
-            lines.append(f"| eps_cr earlier for thicker fibers (z = {z}) | {trend} | "
+            pairs = list(zip(ds, ds[1:]))
+            if all(ev[a] > ev[b] for a, b in pairs):
+                trend = "earlier for thicker"
+            elif all(ev[a] < ev[b] for a, b in pairs):
+                trend = "later for thicker"
+            else:
+                trend = "not monotonic"
+            shown = ", ".join(f"D {1000 * d:.0f} nm {100 * ev[d]:.1f} %" for d in ds)
+            lines.append(f"| eps_cr earlier for thicker fibers (z = {z}) | {trend} ({shown}) | "
                          f"{'yes' if trend.startswith('earlier') else 'no'} |")
 
     def local_value(z: float, d: float, strain: float, q: str) -> tuple[float, float, int]:
