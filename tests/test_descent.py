@@ -143,3 +143,22 @@ def test_lm_takes_a_larger_shift_when_the_shifted_tangent_is_singular():
     assert res.factorizations > res.accepted  # the failed factorisation is counted
     # the apex rises: tension in both bars
     assert float(system.nodal_values([1])[0, 1]) > 0
+
+
+@pytest.mark.mpi(min_size=2)
+@pytest.mark.parametrize("method", ["qn", "inertia"])
+def test_descent_two_ranks_equal_one_rank(method):
+    """The descents are collective: the same steps and the same end state on 2 ranks as
+    on one (the frame snapped to its inverted state past the limit load)."""
+    out = {}
+    for comm in (SELF, MPI.COMM_WORLD):
+        problem, _ = H._frame_problem(8, comm)
+        problem.set_load(1.2)
+        problem.to_vec(problem.x)
+        res = energy_descent(problem, DescentOptions(method=method), NewtonOptions(**H.NEWTON))
+        v = problem.system.nodal_values([1])  # every rank gets the apex
+        out[comm.size] = (res, -float(v[0, 1]))
+    (r1, v1), (r2, v2) = out[1], out[MPI.COMM_WORLD.size]
+    assert r1.converged and r2.converged
+    assert abs(v2 - v1) <= 1e-8 * abs(v1)
+    assert abs(r2.iterations - r1.iterations) <= 2  # round-off may move a line search by a step
