@@ -326,6 +326,52 @@ class _Context:
         tf, tm = self.tol()
         return p.potential_energy(), max(fn / tf, mn / tm)
 
+    def start(self, name: str) -> tuple[str, float, float, PETSc.Vec, PETSc.Mat]:
+        """Set up a Newton-type descent at the current unknown (constraints applied to x).
+
+        Returns:
+            ``(options prefix of a symmetric direct solver, energy, scaled residual, metric D,
+            work matrix B)``; the tangent at x is in ``problem.A``, the residual in ``problem.b``.
+        """
+        p = self.p
+        x, A = p.x, p.A
+        p.apply_constraints(x)
+        prefix = unique_prefix(name)
+        configure_direct_solver(prefix, self.nopt.linear_solver, symmetric=True)
+        energy, scaled = self.evaluate(x)
+        p.jacobian(x, A)
+        D = x.duplicate()
+        self.metric(A, D)
+        B = A.duplicate(copy=True)
+        B.setOption(PETSc.Mat.Option.SYMMETRIC, True)
+        return prefix, energy, scaled, D, B
+
+    def line_search(self, x: PETSc.Vec, dx: PETSc.Vec, trial: PETSc.Vec, energy: float, scaled: float,
+                    slope: float, e_start: float) -> tuple[bool, float, float, float, int]:
+        """Armijo backtracking on the energy along dx from x (halving, at most 30 trials).
+
+        A trial whose energy differs from the current one only at round-off is judged by
+        its residual; a direction that is not downhill (``slope >= 0``) is accepted only so.
+
+        Returns:
+            ``(accepted, alpha, energy, scaled residual, cuts)`` of the last trial, which
+            stays in ``trial`` (its residual in ``problem.b``).
+        """
+        alpha = 1.0
+        roundoff = 1e-12 * max(abs(energy), abs(e_start), 1e-300)
+        for cuts in range(30):
+            x.copy(trial)
+            trial.axpy(alpha, dx)
+            e_trial, s_trial = self.evaluate(trial)
+            if abs(e_trial - energy) <= roundoff:
+                ok = s_trial < scaled
+            else:
+                ok = slope < 0 and e_trial <= energy + 1e-4 * alpha * slope
+            if ok:
+                return True, alpha, e_trial, s_trial, cuts
+            alpha *= 0.5
+        return False, alpha, e_trial, s_trial, cuts
+
     def rebase(self, x: PETSc.Vec) -> bool:
         """Rebase the rotations at x once the largest exceeds ``AUTO_REBASE_ANGLE``.
 
@@ -380,16 +426,9 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
     comm = problem.comm
     t0 = time.perf_counter()
     x, F, A = problem.x, problem.b, problem.A
-    problem.apply_constraints(x)
-    dx, trial, D = x.duplicate(), x.duplicate(), x.duplicate()
-    prefix = unique_prefix("ffinertia")
-    configure_direct_solver(prefix, nopt.linear_solver, symmetric=True)
-    energy, scaled = ctx.evaluate(x)
+    prefix, energy, scaled, D, B = ctx.start("ffinertia")
+    dx, trial = x.duplicate(), x.duplicate()
     e_start = energy
-    problem.jacobian(x, A)
-    ctx.metric(A, D)
-    B = A.duplicate(copy=True)
-    B.setOption(PETSc.Mat.Option.SYMMETRIC, True)
     mu_last = INERTIA_TOLERANCE
     it = accepted = fact = 0
     neg = -1
@@ -440,20 +479,7 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
         ksp.destroy()
         capf = ctx.cap(dx, o.max_rotation_step)
         slope = F.dot(dx)  # directional derivative of the energy (< 0: descent)
-        alpha = 1.0
-        ok = False
-        for _ in range(30):
-            x.copy(trial)
-            trial.axpy(alpha, dx)
-            e_trial, s_trial = ctx.evaluate(trial)
-            roundoff = 1e-12 * max(abs(energy), abs(e_start), 1e-300)
-            if abs(e_trial - energy) <= roundoff:
-                ok = s_trial < scaled  # flat to round-off: judge by the residual
-            else:
-                ok = e_trial <= energy + 1e-4 * alpha * slope
-            if ok:
-                break
-            alpha *= 0.5
+        ok, alpha, e_trial, s_trial, _ = ctx.line_search(x, dx, trial, energy, scaled, slope, e_start)
         if nc is not None:
             # a step along the direction of negative curvature: from near a saddle the
             # shifted Newton step only grows the unstable component geometrically
@@ -551,17 +577,10 @@ def _qn_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOptions,
     comm = problem.comm
     t0 = time.perf_counter()
     x, F, A = problem.x, problem.b, problem.A
-    problem.apply_constraints(x)
-    trial, D, q = x.duplicate(), x.duplicate(), x.duplicate()
-    prefix = unique_prefix("ffqn")
-    configure_direct_solver(prefix, nopt.linear_solver, symmetric=True)
-    energy, scaled = ctx.evaluate(x)
+    prefix, energy, scaled, D, B = ctx.start("ffqn")
+    trial, q = x.duplicate(), x.duplicate()
     e_start = energy
     g = F.copy()
-    problem.jacobian(x, A)
-    ctx.metric(A, D)
-    B = A.duplicate(copy=True)
-    B.setOption(PETSc.Mat.Option.SYMMETRIC, True)
     pairs: list[tuple[PETSc.Vec, PETSc.Vec, float]] = []
     ksp = None
     mu = INERTIA_TOLERANCE
@@ -632,19 +651,7 @@ def _qn_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOptions,
             slope = g.dot(q)
         ctx.cap(q, o.max_rotation_step)
         slope = g.dot(q)
-        alpha, ok, cuts = 1.0, False, 0
-        for cuts in range(30):
-            x.copy(trial)
-            trial.axpy(alpha, q)
-            e_trial, s_trial = ctx.evaluate(trial)
-            roundoff = 1e-12 * max(abs(energy), abs(e_start), 1e-300)
-            if abs(e_trial - energy) <= roundoff:
-                ok = s_trial < scaled
-            else:
-                ok = slope < 0 and e_trial <= energy + 1e-4 * alpha * slope
-            if ok:
-                break
-            alpha *= 0.5
+        ok, alpha, e_trial, s_trial, cuts = ctx.line_search(x, q, trial, energy, scaled, slope, e_start)
         if mu > INERTIA_TOLERANCE and since == 0 and o.negative_curvature:
             # an indefinite tangent: also try its direction of most negative curvature
             nc = _negative_curvature(ksp, A, D, g, problem, ctx, o)
