@@ -246,6 +246,16 @@ def _negative_curvature(ksp: PETSc.KSP, A: PETSc.Mat, D: PETSc.Vec, F: PETSc.Vec
     return best
 
 
+def _kick(problem: StaticProblem, x: PETSc.Vec, o: DescentOptions, done: int) -> bool:
+    """The next deterministic kick off a saddle: ``o.perturbation`` times the median element
+    length, 10 times larger for each kick already ``done``; False once ``o.perturbations``
+    are used up (x untouched)."""
+    if done >= o.perturbations:
+        return False
+    _perturb(problem, x, o.perturbation * 10 ** done * problem.length_scale, done + 1)
+    return True
+
+
 def _perturb(problem: StaticProblem, x: PETSc.Vec, size: float, seed: int) -> None:
     """Add :func:`_perturbation` to x and to the unknown (prescribed rows untouched)."""
     x.array_w[:] += _perturbation(problem, size, seed)
@@ -458,12 +468,11 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
                 break
         elif scaled <= 1.0:
             # equilibrium but not a minimum: a saddle; leave it along a deterministic kick
-            if perturbed >= o.perturbations:
+            if not _kick(problem, x, o, perturbed):
                 ksp.destroy()
                 reason = "saddle"
                 break
             perturbed += 1
-            _perturb(problem, x, o.perturbation * 10 ** (perturbed - 1) * problem.length_scale, perturbed)
             energy, scaled = ctx.evaluate(x)
             problem.jacobian(x, A)
             ksp.destroy()
@@ -618,11 +627,10 @@ def _qn_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOptions,
                 reason = "converged"
                 break
             # an equilibrium with an indefinite tangent: leave the saddle along a kick
-            if perturbed >= o.perturbations:
+            if not _kick(problem, x, o, perturbed):
                 reason = "saddle"
                 break
             perturbed += 1
-            _perturb(problem, x, o.perturbation * 10 ** (perturbed - 1) * problem.length_scale, perturbed)
             energy, scaled = ctx.evaluate(x)
             F.copy(g)
             forget()
@@ -857,11 +865,10 @@ def _lm_descent(problem: StaticProblem, options: DescentOptions | None = None,
             if neg == 0:
                 reason = "converged"
                 break
-            if perturbed >= o.perturbations:
+            if not _kick(problem, x, o, perturbed):
                 reason = "saddle"
                 break
             perturbed += 1
-            _perturb(problem, x, o.perturbation * 10 ** (perturbed - 1) * problem.length_scale, perturbed)
             energy, scaled = evaluate(x)
             problem.jacobian(x, A)
             mu = max(mu, 1e-2)
