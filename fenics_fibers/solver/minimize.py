@@ -446,6 +446,7 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
     history = [scaled]
     energies = [energy]
     perturbed = 0
+    ksp = None  # one KSP for the whole descent: MUMPS's analysis is done once
     while it < o.max_iterations:
         it += 1
         # the smallest shift of 0, mu, 10 mu, ... that makes K + mu D positive definite
@@ -453,7 +454,7 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
         mu = INERTIA_TOLERANCE if mu_last <= INERTIA_TOLERANCE else mu_last / 10.0
         if mu < o.mu0 * 1e-3:
             mu = INERTIA_TOLERANCE
-        ksp, mu, neg_k, f = _shifted_factorization(A, B, D, mu, o.mu0, prefix, comm)
+        ksp, mu, neg_k, f = _shifted_factorization(A, B, D, mu, o.mu0, prefix, comm, ksp)
         fact += f
         if neg_k >= 0:
             neg = neg_k  # inertia of K (up to round-off)
@@ -463,19 +464,16 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
         if mu == INERTIA_TOLERANCE:
             neg = 0
             if scaled <= 1.0:  # converged, and K positive definite: a local minimum
-                ksp.destroy()
                 reason = "converged"
                 break
         elif scaled <= 1.0:
             # equilibrium but not a minimum: a saddle; leave it along a deterministic kick
             if not _kick(problem, x, o, perturbed):
-                ksp.destroy()
                 reason = "saddle"
                 break
             perturbed += 1
             energy, scaled = ctx.evaluate(x)
             problem.jacobian(x, A)
-            ksp.destroy()
             mu_last = max(mu, o.mu0)
             continue
         mu_last = mu
@@ -485,7 +483,6 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
         nc = None
         if mu > INERTIA_TOLERANCE and o.negative_curvature:
             nc = _negative_curvature(ksp, A, D, F, problem, ctx, o)
-        ksp.destroy()
         capf = ctx.cap(dx, o.max_rotation_step)
         slope = F.dot(dx)  # directional derivative of the energy (< 0: descent)
         ok, alpha, e_trial, s_trial, _ = ctx.line_search(x, dx, trial, energy, scaled, slope, e_start)
@@ -520,6 +517,8 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
             # of a nearly singular (floppy) mode is useless here; give up early
             reason = "stagnation"
             break
+    if ksp is not None:
+        ksp.destroy()
     problem.from_vec(x)
     problem.residual(x, F)
     B.destroy()
@@ -528,15 +527,19 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
 
 
 def _shifted_factorization(A: PETSc.Mat, B: PETSc.Mat, D: PETSc.Vec, mu: float, mu0: float, prefix: str,
-                           comm) -> tuple[PETSc.KSP | None, float, int, int]:  # noqa: ANN001
+                           comm, ksp: PETSc.KSP | None = None) -> tuple[PETSc.KSP | None, float, int, int]:  # noqa: ANN001
     """Factorise B = A + mu D (LDL^T) for the smallest mu of mu, mu0, 10 mu0, ... that is positive definite.
 
     A first try at ``mu = INERTIA_TOLERANCE`` (K itself, up to round-off) also gives the
-    inertia of K.
+    inertia of K. A ``ksp`` from an earlier call (same B) is reused: B's sparsity does not
+    change, so only the numerical factorisation is redone, not MUMPS's analysis (ordering
+    and symbolic factorisation, 20 % of a fresh factorisation on the paper network). A
+    failed factorisation drops the KSP and the next try starts a fresh one.
 
     Returns:
         ``(ksp, mu, negative eigenvalues of K, factorisations)``; ksp is None if no shift up
-        to 1e12 gives a positive definite matrix; the count is -1 if K itself was not tried.
+        to 1e12 gives a positive definite matrix (any given ksp is then destroyed); the
+        count is -1 if K itself was not tried.
     """
     neg, fact = -1, 0
     while True:
@@ -545,10 +548,13 @@ def _shifted_factorization(A: PETSc.Mat, B: PETSc.Mat, D: PETSc.Vec, mu: float, 
             shifted = A.getDiagonal()
             shifted.axpy(mu, D)
             B.setDiagonal(shifted)
-        ksp = PETSc.KSP().create(comm)
-        ksp.setOptionsPrefix(prefix)
-        ksp.setOperators(B)
-        ksp.setFromOptions()
+        if ksp is None:
+            ksp = PETSc.KSP().create(comm)
+            ksp.setOptionsPrefix(prefix)
+            ksp.setOperators(B)
+            ksp.setFromOptions()
+        else:
+            ksp.setOperators(B)
         try:
             ksp.setUp()
             failed = ksp.getPC().getFailedReason() != 0
@@ -558,11 +564,15 @@ def _shifted_factorization(A: PETSc.Mat, B: PETSc.Mat, D: PETSc.Vec, mu: float, 
         fact += 1
         if not failed and n_neg == 0:
             return ksp, mu, 0 if mu == INERTIA_TOLERANCE else neg, fact
-        ksp.destroy()
+        if failed:  # keep a KSP only after a successful (if indefinite) factorisation
+            ksp.destroy()
+            ksp = None
         if mu == INERTIA_TOLERANCE and not failed:
             neg = n_neg
         mu = mu0 if mu == INERTIA_TOLERANCE else 10.0 * mu
         if mu > 1e12:
+            if ksp is not None:
+                ksp.destroy()
             return None, mu, neg, fact
 
 
@@ -607,11 +617,9 @@ def _qn_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOptions,
 
     while it < o.qn_iterations:
         if refresh:
-            if ksp is not None:
-                ksp.destroy()
             if since > 0:
                 problem.jacobian(x, A)
-            ksp, mu, neg_k, f = _shifted_factorization(A, B, D, INERTIA_TOLERANCE, o.mu0, prefix, comm)
+            ksp, mu, neg_k, f = _shifted_factorization(A, B, D, INERTIA_TOLERANCE, o.mu0, prefix, comm, ksp)
             fact += f
             if ksp is None:
                 reason = "linear_solver"
