@@ -63,6 +63,22 @@ def test_descent_slides_a_straight_beam_into_the_exact_circle(method):
     assert abs(th[0] + rel.sum() - 2 * math.pi) < (1e-7 if method == "lm" else 1e-9)
 
 
+@pytest.mark.parametrize("method", ["inertia", "qn"])
+def test_descent_analyses_the_matrix_once(method):
+    """One KSP per descent: MUMPS's symbolic factorisation once, a numerical one per step."""
+    from petsc4py import PETSc
+
+    PETSc.Log.begin()
+    symbolic, numeric = PETSc.Log.Event("MatCholFctrSym"), PETSc.Log.Event("MatCholFctrNum")
+    s0, n0 = symbolic.getPerfInfo()["count"], numeric.getPerfInfo()["count"]
+    _, _, problem = _rollup_problem(1.0)
+    res = energy_descent(problem, DescentOptions(method=method), NewtonOptions(**H.NEWTON))
+    assert res.converged, res.reason
+    assert res.factorizations > 5
+    assert numeric.getPerfInfo()["count"] - n0 == res.factorizations
+    assert symbolic.getPerfInfo()["count"] - s0 == 1
+
+
 def test_descent_without_rebase_keeps_the_base():
     _, _, problem = _rollup_problem(0.5)
     res = energy_descent(problem, DescentOptions(rebase=False), NewtonOptions(**H.NEWTON))
