@@ -1,6 +1,7 @@
 """Cost of one Newton iteration on a network: residual, Jacobian, factorisation, solve.
 
 Usage: python benchmarks/profile_iteration.py [--preset paper] [--z 3.7] [--diameter 0.3] [--repeat 5]
+       [--symmetric] [--fresh]
 Writes a markdown table to stdout (medians of the repeats).
 """
 
@@ -29,6 +30,8 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--solver", default="mumps")
     ap.add_argument("--symmetric", action="store_true", help="LDL^T (MUMPS sym = 2) instead of LU")
+    ap.add_argument("--fresh", action="store_true",
+                    help="also time a factorisation on a new KSP each time (MUMPS analysis + numerical factorisation)")
     args = ap.parse_args()
     comm = MPI.COMM_WORLD
     net = generate_network(LatticeParameters(z=args.z, seed=1, **{**preset(args.preset), "radius": args.diameter / 2}))
@@ -38,6 +41,8 @@ def main() -> None:
     test.continuation.advance_to(args.strain)
     p.to_vec(p.x)
     times = {"residual": [], "jacobian": [], "factorization": [], "solve": []}
+    if args.fresh:
+        times["factorization, new KSP"] = []
     prefix = unique_prefix("ffprof")
     configure_direct_solver(prefix, args.solver, symmetric=args.symmetric)
     if args.symmetric:
@@ -61,6 +66,15 @@ def main() -> None:
         t = time.perf_counter()
         ksp.solve(p.b, y)
         times["solve"].append(time.perf_counter() - t)
+        if args.fresh:
+            t = time.perf_counter()
+            fresh = PETSc.KSP().create(comm)
+            fresh.setOptionsPrefix(prefix)
+            fresh.setOperators(p.A)
+            fresh.setFromOptions()
+            fresh.setUp()
+            times["factorization, new KSP"].append(time.perf_counter() - t)
+            fresh.destroy()
     dofs = p.system.V.dofmap.index_map.size_global * p.system.V.dofmap.index_map_bs
     if comm.rank == 0:
         print(f"| preset {args.preset} z {args.z} d {args.diameter} {args.element} | dofs {dofs} | ranks {comm.size} "
@@ -69,6 +83,8 @@ def main() -> None:
         print("|---|---|---|")
         for k, v in times.items():
             print(f"| {k} | {np.median(v[1:] if len(v) > 1 else v):.4f} | {v[0]:.4f} |")
+        # "factorization" reuses one KSP (numerical factorisation only after the first);
+        # "factorization, new KSP" redoes MUMPS's analysis each time, as the descents did
 
 
 if __name__ == "__main__":
