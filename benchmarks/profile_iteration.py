@@ -47,10 +47,14 @@ def main() -> None:
     configure_direct_solver(prefix, args.solver, symmetric=args.symmetric)
     if args.symmetric:
         p.A.setOption(PETSc.Mat.Option.SYMMETRIC, True)
-    ksp = PETSc.KSP().create(comm)
-    ksp.setOptionsPrefix(prefix)
-    ksp.setOperators(p.A)
-    ksp.setFromOptions()
+    def new_ksp() -> PETSc.KSP:
+        k = PETSc.KSP().create(comm)
+        k.setOptionsPrefix(prefix)
+        k.setOperators(p.A)
+        k.setFromOptions()
+        return k
+
+    ksp = new_ksp()
     for _ in range(args.repeat):
         t = time.perf_counter()
         p.residual(p.x, p.b)
@@ -68,10 +72,7 @@ def main() -> None:
         times["solve"].append(time.perf_counter() - t)
         if args.fresh:
             t = time.perf_counter()
-            fresh = PETSc.KSP().create(comm)
-            fresh.setOptionsPrefix(prefix)
-            fresh.setOperators(p.A)
-            fresh.setFromOptions()
+            fresh = new_ksp()
             fresh.setUp()
             times["factorization, new KSP"].append(time.perf_counter() - t)
             fresh.destroy()
