@@ -133,6 +133,17 @@ STAGNATION_WINDOW = 10
 STAGNATION_DROP = 1e-9
 
 
+def _direct_ksp(comm, prefix: str, B: PETSc.Mat | None = None) -> PETSc.KSP:  # noqa: ANN001
+    """A KSP reading the direct-solver options under ``prefix`` (see
+    :func:`~fenics_fibers.solver.newton.configure_direct_solver`), on B if given."""
+    ksp = PETSc.KSP().create(comm)
+    ksp.setOptionsPrefix(prefix)
+    if B is not None:
+        ksp.setOperators(B)
+    ksp.setFromOptions()
+    return ksp
+
+
 def _dot(a: PETSc.Vec, b: PETSc.Vec) -> float:
     return a.dot(b)
 
@@ -167,10 +178,7 @@ def negative_eigenvalue_count(problem: StaticProblem, A: PETSc.Mat | None = None
     B.setOption(PETSc.Mat.Option.SYMMETRIC, True)
     prefix = unique_prefix("ffinertia")
     configure_direct_solver(prefix, "mumps", symmetric=True)
-    ksp = PETSc.KSP().create(problem.comm)
-    ksp.setOptionsPrefix(prefix)
-    ksp.setOperators(B)
-    ksp.setFromOptions()
+    ksp = _direct_ksp(problem.comm, prefix, B)
     ksp.setUp()
     neg = int(ksp.getPC().getFactorMatrix().getMumpsInfog(12))
     ksp.destroy()
@@ -549,10 +557,7 @@ def _shifted_factorization(A: PETSc.Mat, B: PETSc.Mat, D: PETSc.Vec, mu: float, 
             shifted.axpy(mu, D)
             B.setDiagonal(shifted)
         if ksp is None:
-            ksp = PETSc.KSP().create(comm)
-            ksp.setOptionsPrefix(prefix)
-            ksp.setOperators(B)
-            ksp.setFromOptions()
+            ksp = _direct_ksp(comm, prefix, B)
         else:
             ksp.setOperators(B)
         try:
@@ -828,9 +833,7 @@ def _lm_descent(problem: StaticProblem, options: DescentOptions | None = None,
     D = x.duplicate()
     prefix = unique_prefix("ffdescent")
     configure_direct_solver(prefix, nopt.linear_solver)
-    ksp = PETSc.KSP().create(comm)
-    ksp.setOptionsPrefix(prefix)
-    ksp.setFromOptions()
+    ksp = _direct_ksp(comm, prefix)
     B = None
     s = problem.system
     nv = s.nm.num_owned_vertices
@@ -903,9 +906,7 @@ def _lm_descent(problem: StaticProblem, options: DescentOptions | None = None,
             # paper network, z 5.0, d 500 nm, 40 %): a larger shift, on a fresh KSP (a
             # failed factorisation cannot be reused)
             ksp.destroy()
-            ksp = PETSc.KSP().create(comm)
-            ksp.setOptionsPrefix(prefix)
-            ksp.setFromOptions()
+            ksp = _direct_ksp(comm, prefix)
             mu = max(mu * nu, 1e-8)
             nu *= 2.0
             if mu > 1e12:
