@@ -1,0 +1,1 @@
+"""Files: the gmsh network file, meshio import/export, result tables, fields and checkpoints."""

@@ -1,0 +1,1 @@
+"""Solvers: Newton (PETSc SNES), continuation, the energy-descent fallback, arc length, tangents."""
