@@ -32,7 +32,7 @@ from fenics_fibers.io.results import machine_description
 from fenics_fibers.network import LatticeParameters, generate_network
 from fenics_fibers.scenes.probes import ProbeOptions
 from fenics_fibers.scenes.tensile import TensileOptions, TensileTest
-from fenics_fibers.solver.newton import rigid_body_modes
+from fenics_fibers.solver.newton import prefixed_ksp, rigid_body_modes
 from petsc4py import PETSc
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -73,10 +73,7 @@ def solve(name: str, A: PETSc.Mat, b: PETSc.Vec, comm) -> dict:  # noqa: ANN001
         opts[k] = v
     x = b.duplicate()
     mem0 = resident_MB()
-    ksp = PETSc.KSP().create(comm)
-    ksp.setOptionsPrefix(prefix)
-    ksp.setOperators(A)
-    ksp.setFromOptions()
+    ksp = prefixed_ksp(comm, prefix, A)
     comm.Barrier()
     t0 = time.perf_counter()
     ksp.solve(b, x)

@@ -16,7 +16,7 @@ from fenics_fibers._mpi import MPI
 from fenics_fibers.network import LatticeParameters, generate_network, preset
 from fenics_fibers.scenes.probes import ProbeOptions
 from fenics_fibers.scenes.tensile import TensileOptions, TensileTest
-from fenics_fibers.solver.newton import configure_direct_solver, unique_prefix
+from fenics_fibers.solver.newton import configure_direct_solver, prefixed_ksp, unique_prefix
 from petsc4py import PETSc
 
 
@@ -48,11 +48,7 @@ def main() -> None:
     if args.symmetric:
         p.A.setOption(PETSc.Mat.Option.SYMMETRIC, True)
     def new_ksp() -> PETSc.KSP:
-        k = PETSc.KSP().create(comm)
-        k.setOptionsPrefix(prefix)
-        k.setOperators(p.A)
-        k.setFromOptions()
-        return k
+        return prefixed_ksp(comm, prefix, p.A)
 
     ksp = new_ksp()
     for _ in range(args.repeat):

@@ -87,7 +87,7 @@ import numpy as np
 from fenics_fibers._mpi import MPI
 from fenics_fibers.errors import ConvergenceError, InputError
 from fenics_fibers.problem import StaticProblem, component_index
-from fenics_fibers.solver.newton import configure_direct_solver, unique_prefix
+from fenics_fibers.solver.newton import configure_direct_solver, prefixed_ksp, unique_prefix
 from fenics_fibers.solver.state import restore, snapshot
 
 from petsc4py import PETSc  # noqa: E402
@@ -300,11 +300,8 @@ class ArcLength:
         configure_direct_solver(self.prefix, o.linear_solver)
         # an own matrix: callbacks (e.g. an inertia check) may reassemble problem.A
         self.A = p.A.duplicate()
-        self.ksp = PETSc.KSP().create(self.comm)
-        self.ksp.setOptionsPrefix(self.prefix)
-        self.ksp.setOperators(self.A)
+        self.ksp = prefixed_ksp(self.comm, self.prefix, self.A)
         self.ksp.setErrorIfNotConverged(False)
-        self.ksp.setFromOptions()
         self.load_weight = 0.0  # psi^2 c^2 |p|^2 (um^2), set at the start
         self.ds: float | None = None
         self.arc_length = 0.0

@@ -33,7 +33,7 @@ import numpy as np
 
 from fenics_fibers._mpi import MPI
 from fenics_fibers.problem import StaticProblem
-from fenics_fibers.solver.newton import NewtonOptions, configure_direct_solver, unique_prefix
+from fenics_fibers.solver.newton import NewtonOptions, configure_direct_solver, prefixed_ksp, unique_prefix
 
 from petsc4py import PETSc  # noqa: E402
 
@@ -133,17 +133,6 @@ STAGNATION_WINDOW = 10
 STAGNATION_DROP = 1e-9
 
 
-def _direct_ksp(comm, prefix: str, B: PETSc.Mat | None = None) -> PETSc.KSP:  # noqa: ANN001
-    """A KSP reading the direct-solver options under ``prefix`` (see
-    :func:`~fenics_fibers.solver.newton.configure_direct_solver`), on B if given."""
-    ksp = PETSc.KSP().create(comm)
-    ksp.setOptionsPrefix(prefix)
-    if B is not None:
-        ksp.setOperators(B)
-    ksp.setFromOptions()
-    return ksp
-
-
 def _dot(a: PETSc.Vec, b: PETSc.Vec) -> float:
     return a.dot(b)
 
@@ -178,7 +167,7 @@ def negative_eigenvalue_count(problem: StaticProblem, A: PETSc.Mat | None = None
     B.setOption(PETSc.Mat.Option.SYMMETRIC, True)
     prefix = unique_prefix("ffinertia")
     configure_direct_solver(prefix, "mumps", symmetric=True)
-    ksp = _direct_ksp(problem.comm, prefix, B)
+    ksp = prefixed_ksp(problem.comm, prefix, B)
     ksp.setUp()
     neg = int(ksp.getPC().getFactorMatrix().getMumpsInfog(12))
     ksp.destroy()
@@ -557,7 +546,7 @@ def _shifted_factorization(A: PETSc.Mat, B: PETSc.Mat, D: PETSc.Vec, mu: float, 
             shifted.axpy(mu, D)
             B.setDiagonal(shifted)
         if ksp is None:
-            ksp = _direct_ksp(comm, prefix, B)
+            ksp = prefixed_ksp(comm, prefix, B)
         else:
             ksp.setOperators(B)
         try:
@@ -833,7 +822,7 @@ def _lm_descent(problem: StaticProblem, options: DescentOptions | None = None,
     D = x.duplicate()
     prefix = unique_prefix("ffdescent")
     configure_direct_solver(prefix, nopt.linear_solver)
-    ksp = _direct_ksp(comm, prefix)
+    ksp = prefixed_ksp(comm, prefix)
     B = None
     s = problem.system
     nv = s.nm.num_owned_vertices
@@ -906,7 +895,7 @@ def _lm_descent(problem: StaticProblem, options: DescentOptions | None = None,
             # paper network, z 5.0, d 500 nm, 40 %): a larger shift, on a fresh KSP (a
             # failed factorisation cannot be reused)
             ksp.destroy()
-            ksp = _direct_ksp(comm, prefix)
+            ksp = prefixed_ksp(comm, prefix)
             mu = max(mu * nu, 1e-8)
             nu *= 2.0
             if mu > 1e12:

@@ -31,7 +31,7 @@ from fenics_fibers.problem import StaticProblem
 from petsc4py import PETSc  # noqa: E402
 
 __all__ = ["NewtonOptions", "NewtonResult", "NewtonSolver", "configure_direct_solver", "petsc_garbage_cleanup",
-           "unique_prefix"]
+           "prefixed_ksp", "unique_prefix"]
 
 
 @dataclass
@@ -115,6 +115,26 @@ def configure_direct_solver(prefix: str, solver: str = "mumps", symmetric: bool 
         opts["mat_mumps_icntl_7"] = 5  # METIS ordering (fastest here)
         opts["mat_mumps_icntl_14"] = 80  # workspace margin (%)
         opts["mat_mumps_icntl_24"] = 0  # no null pivot fixing
+
+
+def prefixed_ksp(comm, prefix: str, A: PETSc.Mat | None = None) -> PETSc.KSP:  # noqa: ANN001
+    """A new KSP that reads its options from the database under ``prefix``.
+
+    Args:
+        comm: MPI communicator of the matrix.
+        prefix: PETSc options prefix, e.g. one filled by :func:`configure_direct_solver`.
+        A: Operator (and preconditioning matrix), if already known; set it later with
+            ``ksp.setOperators`` otherwise.
+
+    Returns:
+        The configured KSP (``setFromOptions`` done, not yet set up). The caller destroys it.
+    """
+    ksp = PETSc.KSP().create(comm)
+    ksp.setOptionsPrefix(prefix)
+    if A is not None:
+        ksp.setOperators(A)
+    ksp.setFromOptions()
+    return ksp
 
 
 def rigid_body_modes(problem) -> PETSc.NullSpace:  # noqa: ANN001

@@ -20,7 +20,7 @@ import numpy.typing as npt
 
 from fenics_fibers._mpi import MPI
 from fenics_fibers.problem import StaticProblem
-from fenics_fibers.solver.newton import configure_direct_solver, unique_prefix
+from fenics_fibers.solver.newton import configure_direct_solver, prefixed_ksp, unique_prefix
 
 import dolfinx.fem as fem  # noqa: E402
 import dolfinx.fem.petsc as fem_petsc  # noqa: E402
@@ -50,10 +50,7 @@ class Tangent:
         p.jacobian(p.x, self.A)
         prefix = unique_prefix("fftangent")
         configure_direct_solver(prefix, solver)
-        self.ksp = PETSc.KSP().create(self.comm)
-        self.ksp.setOptionsPrefix(prefix)
-        self.ksp.setOperators(self.A)
-        self.ksp.setFromOptions()
+        self.ksp = prefixed_ksp(self.comm, prefix, self.A)
         self.ksp.setUp()
         self.rhs = self.A.createVecRight()
         self.sol = self.A.createVecRight()
