@@ -78,7 +78,9 @@ if comm.rank == 0:
 # Bottom face $u_y = 0$, top face $u_y = \varepsilon L$, lateral faces free, rotations
 # free; two pins on the bottom remove the rigid motions left (see
 # `fenics_fibers.scenes.tensile`). The solver chooses its steps; where a fiber snaps
-# through and Newton cycles, an energy-decreasing pseudo-transient march takes over.
+# through and Newton cycles, a descent on the energy takes over (Newton on the energy
+# with a shift chosen from the inertia of the tangent, and Levenberg-Marquardt where that
+# stalls; every accepted step lowers the energy).
 #
 # At every recorded strain the nominal stress $\sigma = F_y / (L_x L_z)$, the differential
 # modulus $K = d\sigma/d\varepsilon$ (from the tangent, one linear solve), the energies, and

@@ -13,7 +13,7 @@
 #
 # * the global differential modulus $K(\varepsilon) = d\sigma/d\varepsilon$ and its fold
 #   change $K(\varepsilon)/K(0)$,
-# * the bending-to-stretching ratio $U_s/U_b$, whose crossing of 1 defines the critical
+# * the stretching-to-bending ratio $U_s/U_b$, whose crossing of 1 defines the critical
 #   strain $\varepsilon_{cr}$,
 # * the local stiffness $k = 1/(K^{-1})_{ii}$ at central crosslinks along $x$ and $y$, its
 #   fold change $k(\varepsilon)/k(0)$ and the anisotropy

@@ -63,6 +63,21 @@ def positive(kind: type = float, allow_zero: bool = False) -> Callable[[str], An
     return parse
 
 
+def nonzero(kind: type = float) -> Callable[[str], Any]:
+    """argparse type: a finite number other than zero (either sign)."""
+
+    def parse(text: str) -> Any:
+        try:
+            value = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+        if value == 0 or value != value or abs(value) == float("inf"):
+            raise argparse.ArgumentTypeError(f"must be a finite number other than 0: {text}")
+        return value
+
+    return parse
+
+
 def radius_from_args(args: argparse.Namespace) -> float | None:
     """Fiber radius in um from ``--radius`` or ``--diameter`` (both in um)."""
     if getattr(args, "radius", None) is not None:

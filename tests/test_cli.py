@@ -84,3 +84,23 @@ def test_unwritable_output_folder(tmp_path):
     afile.write_text("x")
     res = run_cli("network", "--preset", "tiny", "-o", str(afile / "n.msh"))
     assert res.returncode == 2 and "not a folder" in res.stderr
+
+
+def test_stretch_cli_compresses_along_another_axis(tmp_path):
+    """`stretch --axis x --max-strain -0.05`: strains and the axial stress are negative."""
+    import csv
+
+    net = tmp_path / "net.msh"
+    assert run_cli("network", "--preset", "tiny", "--seed", "2", "-o", str(net)).returncode == 0
+    res = run_cli("stretch", str(net), "--axis", "x", "--max-strain", "-0.05", "--record-every", "0.025",
+                  "--probes", "0", "--no-fields", "--no-progress", "--out", str(tmp_path / "c"))
+    assert res.returncode == 0, res.stderr
+    rows = list(csv.DictReader(open(tmp_path / "c" / "global.csv")))
+    assert [float(r["strain"]) for r in rows] == pytest.approx([0.0, -0.025, -0.05])
+    assert all(float(r["stress_MPa"]) < 0 for r in rows[1:])
+    assert json.loads((tmp_path / "c" / "meta.json").read_text())["options"]["axis"] == "x"
+
+
+def test_stretch_cli_rejects_zero_strain(tmp_path):
+    res = run_cli("stretch", str(tmp_path / "n.msh"), "--max-strain", "0", "--out", str(tmp_path / "o"))
+    assert res.returncode == 2 and "--max-strain" in res.stderr and "Traceback" not in res.stderr

@@ -25,7 +25,14 @@ __all__ = ["Material", "SectionStiffness", "section_stiffness", "shear_coefficie
 
 
 def shear_coefficient(nu: npt.ArrayLike) -> npt.NDArray[np.float64]:
-    """Cowper's shear coefficient of a solid circular section, 6(1+nu)/(7+6nu)."""
+    """Cowper's shear coefficient of a solid circular section, 6(1+nu)/(7+6nu).
+
+    Args:
+        nu: Poisson ratio (dimensionless, scalar or array).
+
+    Returns:
+        The shear coefficient kappa (dimensionless, A_shear = kappa A), same shape as ``nu``.
+    """
     nu = np.asarray(nu, dtype=np.float64)
     return 6.0 * (1.0 + nu) / (7.0 + 6.0 * nu)
 

@@ -52,12 +52,34 @@ def d_ds(f: ufl.core.expr.Expr, t0: ufl.core.expr.Expr) -> ufl.core.expr.Expr:
 
 
 def linear_strains(u, theta, t0, Rn=None, Kn=None) -> Strains:  # noqa: ANN001
-    """Small-displacement Timoshenko strains."""
+    """Small-displacement Timoshenko strains.
+
+    Args:
+        u: Displacement (um).
+        theta: Rotation vector (rad).
+        t0: Unit tangent of the undeformed element.
+        Rn, Kn: Unused (the signature of every strain function).
+
+    Returns:
+        ``Gamma = u' + t0 x theta`` (dimensionless) and ``K = theta'`` (1/um).
+    """
     return Strains(Gamma=d_ds(u, t0) + ufl.cross(t0, theta), K=d_ds(theta, t0))
 
 
 def reissner_strains(u, theta, t0, Rn=None, Kn=None) -> Strains:  # noqa: ANN001
-    """Geometrically exact strains; ``theta`` is the increment on top of ``Rn``."""
+    """Geometrically exact (Reissner / Simo-Reissner) strains in the material frame.
+
+    Args:
+        u: Displacement (um).
+        theta: Rotation vector (rad); the increment on top of ``Rn``.
+        t0: Unit tangent of the undeformed element.
+        Rn: Rotation of the base state (after a rebase), or None (total rotations).
+        Kn: Curvature of the base state (1/um), material frame, or None.
+
+    Returns:
+        ``Gamma = R^T (t0 + u') - t0`` (dimensionless) and the curvature
+        ``K = Rn^T T(theta)^T theta' + Kn`` (1/um).
+    """
     dR = rotation_matrix(theta)
     R = dR if Rn is None else dR * Rn
     Gamma = R.T * (t0 + d_ds(u, t0)) - t0
@@ -68,7 +90,16 @@ def reissner_strains(u, theta, t0, Rn=None, Kn=None) -> Strains:  # noqa: ANN001
 
 
 def truss_strains(u, theta, t0, Rn=None, Kn=None) -> Strains:  # noqa: ANN001
-    """Axial (Biot) strain of a bar; no rotations."""
+    """Axial (Biot) strain of a bar; no rotations.
+
+    Args:
+        u: Displacement (um).
+        theta, Rn, Kn: Unused (the signature of every strain function).
+        t0: Unit tangent of the undeformed element.
+
+    Returns:
+        ``Gamma = (|t0 + u'| - 1) t0`` (dimensionless) and ``K = 0``.
+    """
     stretch = ufl.sqrt(ufl.dot(t0 + d_ds(u, t0), t0 + d_ds(u, t0)))
     return Strains(Gamma=(stretch - 1) * t0, K=ufl.as_vector([0, 0, 0]))
 

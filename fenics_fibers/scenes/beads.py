@@ -169,6 +169,20 @@ def choose_bead_centres(network: Network, count: int, radius: float, seed: int =
                         min_fibers: int = 3, attempts: int = 20000) -> npt.NDArray[np.float64]:
     """Reproducible random bead centres in the central region, apart and crossed by fibers.
 
+    Args:
+        network: The network (coordinates in um).
+        count: Number of beads.
+        radius: Bead radius (um). Centres are at least 2.5 radii apart.
+        seed: Seed of the random generator (same seed, same centres).
+        region: Edge of the central cube the centres are drawn from, as a fraction of the
+            box edge (0.4: the central 40 %).
+        min_fibers: Fewest element crossings of the bead surface for a bead to count as held
+            by fibers.
+        attempts: Random draws before giving up.
+
+    Returns:
+        Bead centres, shape (count, 3), um.
+
     Raises:
         InputError: If ``count`` beads cannot be placed.
     """

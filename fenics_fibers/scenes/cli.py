@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from fenics_fibers.cli import add_radius_options, echo, positive, radius_from_args, register
+from fenics_fibers.cli import add_radius_options, echo, nonzero, positive, radius_from_args, register
 from fenics_fibers.errors import InputError
 
 __all__: list[str] = []
@@ -65,11 +65,14 @@ class Progress:
 @register
 def _stretch_command(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("stretch", help="uniaxial tensile test with local stiffness probes",
-                       description="Stretch a network along y (bottom u_y = 0, top u_y = strain * L, lateral "
-                       "faces free) and record stress, modulus, energies, nematic order and local probes.")
+                       description="Stretch (or, with a negative --max-strain, compress) a network along y, or "
+                       "--axis (bottom u_y = 0, top u_y = strain * L, lateral faces free), and record stress, "
+                       "modulus, energies, nematic order and local probes.")
     p.add_argument("network", help="network file (.msh, or any importable line mesh)")
     add_radius_options(p)
-    p.add_argument("--max-strain", type=positive(), default=0.63, help="maximum strain (default 0.63)")
+    p.add_argument("--axis", choices=("x", "y", "z"), default="y", help="loading axis (default y)")
+    p.add_argument("--max-strain", type=nonzero(), default=0.63,
+                   help="maximum strain (default 0.63; negative: compression)")
     p.add_argument("--record-every", type=positive(), default=0.025, help="strain between records (default 0.025)")
     p.add_argument("--probes", type=positive(int, allow_zero=True), default=14,
                    help="number of probe nodes near the centre (default 14; 0: none)")
@@ -100,14 +103,14 @@ def _stretch(args: argparse.Namespace) -> int:
     methods = tuple(m.strip() for m in args.probe_method.split(",") if m.strip())
     probes = ProbeOptions(count=args.probes if nodes is None else len(nodes), nodes=nodes, methods=methods,
                           displacement=args.probe_displacement)
-    opts = TensileOptions(max_strain=args.max_strain, record_every=args.record_every, model=args.model,
+    opts = TensileOptions(axis=args.axis, max_strain=args.max_strain, record_every=args.record_every, model=args.model,
                           element=args.element, E=args.E, nu=args.nu, radius=radius_from_args(args), probes=probes,
                           fields=not args.no_fields, newton=newton_from_args(args))
     test = TensileTest(net, opts, source=args.network)
-    with Progress(test.strains[-1], "stretch", enabled=not args.no_progress) as bar:
+    with Progress(abs(test.strains[-1]), "stretch", enabled=not args.no_progress) as bar:
         try:
             rows = test.run(args.out, resume=args.resume,
-                            progress=lambda lam, c: bar.update(lam, f"strain {lam:.4f}  steps {c['steps']}  "
+                            progress=lambda lam, c: bar.update(abs(lam), f"strain {lam:.4f}  steps {c['steps']}  "
                                                                f"newton {c['newton_iterations']}  "
                                                                f"fallbacks {c['fallbacks']}"))
         finally:

@@ -85,6 +85,17 @@ def central_nodes(network: Network, count: int, min_degree: int = 3) -> npt.NDAr
 
     Crosslinks are nodes where at least ``min_degree`` fibers meet; nodes on a face are
     excluded. Ties are broken by node index, so the choice is reproducible.
+
+    Args:
+        network: The network (coordinates in um).
+        count: Number of nodes wanted.
+        min_degree: Fewest fibers meeting at a node for it to count as a crosslink.
+
+    Returns:
+        Node indices, nearest the centre first.
+
+    Raises:
+        InputError: If the network has fewer than ``count`` interior crosslinks.
     """
     kind = network.node_kind
     candidates = np.nonzero((network.node_fiber_degree >= min_degree) & (kind == NodeKind.CROSSLINK))[0]

@@ -240,6 +240,11 @@ def run_scene(scene: Scene, out_dir: str | os.PathLike, comm: Any = None) -> lis
     (load, group, Fx..Fz uN, Mx..Mz uN um), ``energies.csv``, ``steps.jsonl``,
     ``meta.json`` and VTU fields with a PVD index.
 
+    Args:
+        scene: The scene (structure, material, supports, loads, load steps).
+        out_dir: Output folder (created if missing).
+        comm: MPI communicator (default: COMM_WORLD).
+
     Returns:
         The energy rows, one per step.
     """

@@ -66,7 +66,18 @@ BEAD_COLUMNS = ["strain", "bead", "direction", "method", "k_uN_per_um", "fold_ch
 
 
 def record_strains(max_strain: float, every: float) -> list[float]:
-    """Recorded strains 0, every, 2 every, ... and max_strain (rounded to 1e-12)."""
+    """Recorded strains 0, every, 2 every, ... and max_strain (rounded to 1e-12).
+
+    Args:
+        max_strain: Largest nominal strain (dimensionless, in (0, 5]).
+        every: Strain between records (dimensionless, in (0, max_strain]).
+
+    Returns:
+        The recorded strains, increasing from 0; the last is ``max_strain``.
+
+    Raises:
+        InputError: If either value is out of range.
+    """
     if not (np.isfinite(max_strain) and 0 < max_strain <= 5):
         raise InputError("maximum strain must be in (0, 5]", field="max_strain", value=max_strain)
     if not (np.isfinite(every) and 0 < every <= max_strain):

@@ -131,7 +131,8 @@ class ArcLengthOptions:
         max_rotation_correction: A correction rotating a node by more than this (rad)
             fails the step, or None.
         rtol: Residual tolerance relative to the load scale (largest reaction or load).
-        atol: Absolute floor relative to the largest EA (uN); moments use EA * l.
+        atol: Absolute floor as a fraction of the largest EA (the force floor is atol * EA in
+            uN); moments use atol * EA * l (uN um).
         divergence_factor: The step fails when the scaled residual grows by this factor.
         linear_solver: ``mumps`` or ``superlu_dist``.
         target_load: Stop when the load factor reaches this value (landing on it exactly).

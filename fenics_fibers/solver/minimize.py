@@ -150,6 +150,16 @@ def negative_eigenvalue_count(problem: StaticProblem, A: PETSc.Mat | None = None
     eigenvalue is counted if it is below -tol in the metric |diag K|, so round-off around
     the zero modes of a floppy network does not count as instability. Prescribed rows are
     identity rows and do not count.
+
+    Args:
+        problem: The static problem; its current unknowns are the state examined.
+        A: The constrained tangent (prescribed rows as identity rows), already assembled
+            at that state; assembled here if None.
+        tolerance: Threshold relative to |diag K| (dimensionless) below which an
+            eigenvalue counts as negative.
+
+    Returns:
+        The number of negative eigenvalues (the same on every rank).
     """
     if A is None:
         problem.to_vec(problem.x)  # x from the current unknown (it may be stale)

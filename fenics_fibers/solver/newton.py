@@ -41,7 +41,8 @@ class NewtonOptions:
     Args:
         max_iterations: Newton iterations before giving up.
         rtol: Residual tolerance relative to the load scale (largest reaction or load).
-        atol: Absolute floor relative to the largest EA (uN); moments use EA * l.
+        atol: Absolute floor as a fraction of the largest EA (the force floor is atol * EA in
+            uN); moments use atol * EA * l (uN um).
         line_search: SNES line search: ``basic``, ``l2``, ``cp`` or ``bt``.
         max_rotation_step: Largest nodal rotation change per iteration (rad), or None.
         max_displacement_step: Largest nodal displacement change per iteration (um), or None.
