@@ -141,6 +141,58 @@ def test_a_fold_where_newton_is_slow_at_every_step_goes_to_the_fallback_after_sl
     assert steps_old[0] == pytest.approx(ContinuationOptions().min_step)
 
 
+def _residual_after_a_fallback(predictor: str, monkeypatch) -> float:  # noqa: ANN001
+    """Norm of the residual at the predicted start of the step that follows a fallback
+    (the frame below its limit load, where Newton is forced ``slow`` up to load 0.005)."""
+    problem, _ = H._frame_problem(4, SELF)
+    cont = Continuation(problem, NewtonOptions(**H.NEWTON),
+                        ContinuationOptions(initial_step=0.01, predictor=predictor, check_stability=False))
+    real = Continuation._newton
+    entry: list[tuple[float, float]] = []
+    fallbacks: list[float] = []
+
+    def newton(self, lam_from, lam_to, tight=False):  # noqa: ANN001, ANN202
+        if not tight and fallbacks and lam_from == fallbacks[0] and not entry:
+            problem.set_load(lam_to)
+            problem.to_vec(problem.x)
+            problem.residual(problem.x, problem.b)
+            entry.append((lam_to - lam_from, problem.b.norm()))
+            problem.set_load(lam_from)
+        if not tight and lam_from < 0.005:
+            self._last_reason, self._last_iterations = "slow", 8
+            return False
+        return real(self, lam_from, lam_to, tight)
+
+    def fallback(self, lam_from, lam_to, start):  # noqa: ANN001, ANN202
+        fallbacks.append(lam_to)
+        return real(self, lam_from, lam_to, True)
+
+    monkeypatch.setattr(Continuation, "_newton", newton)
+    monkeypatch.setattr(Continuation, "_fallback", fallback)
+    try:
+        cont.advance_to(0.02)
+    finally:
+        cont.close()
+    assert fallbacks and entry
+    return entry[0][1]
+
+
+def test_tangent_predictor_restarts_the_path_after_a_fallback(monkeypatch):
+    # after a fallback the secant increment is stale (here: there is none, no smooth step
+    # came before), so "secant" starts the next step from the converged state itself and
+    # its residual is O(dlam); "tangent" starts from x + dlam dx/dlam, O(dlam^2)
+    r_tangent = _residual_after_a_fallback("tangent", monkeypatch)
+    r_secant = _residual_after_a_fallback("secant", monkeypatch)
+    assert r_tangent < 0.05 * r_secant, (r_tangent, r_secant)
+
+
+def test_unknown_predictor_is_an_input_error():
+    from fenics_fibers.errors import InputError
+
+    with pytest.raises(InputError, match="predictor"):
+        ContinuationOptions(predictor="quadratic")
+
+
 def test_lm_takes_a_larger_shift_when_the_shifted_tangent_is_singular():
     """A two-bar truss with a middle node in each bar: at the straight reference state the
     middle nodes have no transverse stiffness, so K is singular and LM started with no

@@ -81,7 +81,8 @@ _STUDY_KEYS = {"preset": str, "z": list, "diameter": list, "seeds": list, "probe
                "record_every": float, "model": str, "element": str, "probe_method": list, "fields": bool}
 _NETWORK_KEYS = {"cells": int, "cell_size": float, "jitter": float, "min_fiber_length": float,
                  "elements_per_fiber": int}
-_SOLVER_KEYS = {"rtol": float, "max_rotation_step": float, "initial_step": float, "min_step": float}
+_SOLVER_KEYS = {"rtol": float, "max_rotation_step": float, "initial_step": float, "min_step": float,
+                "predictor": str}
 
 
 def parse_study(data: dict[str, Any], source: object = None) -> Study:
@@ -151,7 +152,7 @@ def _run_one(study: Study, run: StudyRun, out: Path, log) -> dict:  # noqa: ANN0
         (out / "networks").mkdir(parents=True, exist_ok=True)
         write_msh(net, netfile)
     newton = NewtonOptions(**{k: v for k, v in study.solver.items() if k in ("rtol", "max_rotation_step")})
-    cont = ContinuationOptions(**{k: v for k, v in study.solver.items() if k in ("initial_step", "min_step")})
+    cont = ContinuationOptions(**{k: v for k, v in study.solver.items() if k in ("initial_step", "min_step", "predictor")})
     opts = TensileOptions(max_strain=study.max_strain, record_every=study.record_every, model=study.model,
                           element=study.element, radius=run.diameter / 2,
                           probes=ProbeOptions(count=run.probes, methods=tuple(study.probe_method)),

@@ -7,7 +7,8 @@ steps in between:
 * step size: grow by ``grow`` after a step that took at most ``easy_iterations``
   Newton iterations, cut by ``cut`` after a failure, never below ``min_step``; steps
   land exactly on the record values;
-* predictor: secant extrapolation of the last converged increment;
+* predictor: secant extrapolation of the last smooth increment, or after a fallback
+  (where that increment is stale) the tangent rate at the state the fallback reached;
 * when Newton stagnates or 2-cycles (its residual goes back and forth: the branch ends
   at a fold, the typical local snap-through of a stretched network) the step is cut at
   most ``cycle_cuts`` times, then the energy-descent fallback
@@ -30,11 +31,12 @@ from pathlib import Path
 
 import numpy as np
 
-from fenics_fibers.errors import ConvergenceError, MechanismError
+from fenics_fibers.errors import ConvergenceError, InputError, MechanismError
 from fenics_fibers.problem import Constraint, StaticProblem
 from fenics_fibers.solver.minimize import DescentOptions, energy_descent
 from fenics_fibers.solver.newton import NewtonOptions, NewtonSolver
 from fenics_fibers.solver.state import restore, snapshot
+from fenics_fibers.solver.tangent import Tangent
 
 __all__ = ["ContinuationOptions", "Continuation", "StepRecord", "SnapEvent"]
 
@@ -61,7 +63,13 @@ class ContinuationOptions:
             goes to the fallback at once if it is at most this long; the steps of a cascade
             double up to it. It bounds the load interval one descent jumps over (the path
             inside it is not followed); None: no bound.
-        predictor: ``secant`` or ``none``.
+        predictor: ``secant``, ``tangent`` or ``none``. ``secant`` extrapolates the
+            increment of the last smooth step (Newton converged without a fallback).
+            ``tangent`` does the same after a smooth step, but after a fallback or a
+            rotation rebase, where that increment is stale or gone, it starts the next
+            step from the tangent rate dx/dlam at the current state (one factorisation
+            and one solve). In both, a rate given by :meth:`Continuation.set_rate` is used
+            first.
         fallback: ``descent`` (energy descent) or ``none``.
         polish: Re-solve record points with tolerances tightened by this factor (1: off).
         max_fallbacks: Fallbacks allowed per record interval before giving up.
@@ -88,13 +96,19 @@ class ContinuationOptions:
     cycle_cuts: int = 2
     slow_cuts: int = 2
     max_snap_step: float | None = 0.01
-    predictor: str = "secant"
+    predictor: str = "tangent"
     fallback: str = "descent"
     polish: float = 1e-2
     max_fallbacks: int = 20
     check_stability: bool = True
     local_hops: int = 0
     local_fraction: float = 0.25
+
+    def __post_init__(self) -> None:
+        if self.predictor not in ("secant", "tangent", "none"):
+            raise InputError("predictor must be secant, tangent or none", field="predictor", value=self.predictor)
+        if self.fallback not in ("descent", "none"):
+            raise InputError("fallback must be descent or none", field="fallback", value=self.fallback)
 
 
 @dataclass
@@ -162,6 +176,7 @@ class Continuation:
         self._cascade: tuple[int, float, float] = (0, 0.0, 0.0)
         self._last_iterations = 0
         self._rate: np.ndarray | None = None
+        self._stale = False  # predictor "tangent": the next step needs a fresh rate
         self.last_negative_eigenvalues = -1
 
     # --------------------------------------------------------------- logging
@@ -178,9 +193,28 @@ class Continuation:
         from the tangent predictor x + dlam * rate instead of the secant one."""
         self._rate = None if rate is None else np.asarray(rate).copy()
 
+    def _refresh_rate(self) -> None:
+        """Predictor ``tangent``: the rate dx/dlam at the current (converged) state, if the
+        secant increment is stale (after a fallback or a rebase)."""
+        if self.options.predictor != "tangent" or not self._stale or self._rate is not None:
+            return
+        start = snapshot(self.problem)
+        solver = self.newton.linear_solver if self.newton.linear_solver in ("mumps", "superlu_dist") else "mumps"
+        tan = Tangent(self.problem, solver)
+        try:
+            self._rate = tan.load_rate()[0]
+        except MechanismError:  # a singular tangent: no rate, the step goes on without
+            self._rate = None
+        finally:
+            tan.destroy()
+            restore(self.problem, start)
+        self.counters["factorizations"] += 1
+        self._stale = False
+
     def _predict(self, dlam: float) -> None:
         if self.options.predictor == "none":
             return
+        self._refresh_rate()
         s = self.problem.system
         if self._rate is not None:
             s.w.x.array[:] += dlam * self._rate
@@ -437,6 +471,7 @@ class Continuation:
                 p.system.rebase()
                 self._last_increment = None  # rotation increments refer to the old base
                 self._rate = None
+                self._stale = True
             start = snapshot(p)
             step = min(self.step, o.max_step or np.inf, abs(target - lam))
             lam_to = target if abs(target - lam) - step <= 1e-12 * max(1.0, abs(target)) else lam + direction * step
@@ -489,6 +524,7 @@ class Continuation:
                     self._last_dlam = lam_to - lam
                     smooth_step = abs(lam_to - lam)
                 self._rate = None
+                self._stale = snapped
                 last_step = abs(lam_to - lam)
                 lam = lam_to
                 self.counters["steps"] += 1
@@ -546,7 +582,8 @@ class Continuation:
     def get_state(self) -> dict:
         """Step-control state (step size, predictor increment, counters) for checkpoints."""
         return {"step": self.step, "last_dlam": self._last_dlam, "counters": dict(self.counters),
-                "last_increment": self._last_increment, "rate": self._rate, "cascade": list(self._cascade)}
+                "last_increment": self._last_increment, "rate": self._rate, "cascade": list(self._cascade),
+                "stale": self._stale}
 
     def set_state(self, state: dict) -> None:
         """Restore :meth:`get_state` output."""
@@ -555,6 +592,7 @@ class Continuation:
         self.counters.update(state["counters"])
         self._last_increment = state["last_increment"]
         self._rate = state.get("rate")
+        self._stale = bool(state.get("stale", False))
         streak, smooth, last = state.get("cascade", (0, 0.0, 0.0))
         self._cascade = (int(streak), float(smooth), float(last))
 
