@@ -13,7 +13,9 @@ with each solver variant:
                    2026-12-15);
 ``no rebase``      descents keep the rotation base of the step;
 ``qn hand-over``   inertia descent -> preconditioned L-BFGS;
-``qn``             preconditioned L-BFGS descent alone.
+``qn``             preconditioned L-BFGS descent alone;
+``secant predictor`` after a fallback, extrapolate the last smooth step (the default
+                   before 2026-12-17) instead of the tangent rate at the new state.
 
 The records at the end of the interval are equilibria and stable for every variant, but
 a cascade is path dependent (a different sequence of descents can end in a different
@@ -68,6 +70,7 @@ VARIANTS = {
     "no rebase": ({}, DescentOptions(rebase=False)),
     "qn hand-over": ({}, DescentOptions(handover="qn")),
     "qn": ({}, DescentOptions(method="qn")),
+    "secant predictor": ({"predictor": "secant"}, DescentOptions()),
 }
 
 
