@@ -175,9 +175,9 @@ def _arc_counts(al: ArcLength) -> dict:
             "factorizations": c["factorizations"]}
 
 
-def _one_step(problem: StaticProblem, target: float) -> tuple[Continuation, float]:
+def _one_step(problem: StaticProblem, target: float, newton: dict | None = None) -> tuple[Continuation, float]:
     """Ask the Continuation engine for ``target`` in one load step; returns it and the solve time."""
-    cont = Continuation(problem, newton=NewtonOptions(**NEWTON),
+    cont = Continuation(problem, newton=NewtonOptions(**(newton or NEWTON)),
                         options=ContinuationOptions(initial_step=abs(target - problem.lam), polish=1.0))
     t = time.perf_counter()
     try:
@@ -205,7 +205,10 @@ def rollup(turns: int = 1, N: int = 20, rotation_update: str = "auto", r: float 
     problem = StaticProblem(system, [Constraint("root", range(6)), Constraint("all", ["uz", "rx", "ry"])],
                             [NodalLoad("tip", moment=lambda lam: (0.0, 0.0, lam * M0))])
     if method == "newton":
-        cont, dt = _one_step(problem, float(turns))
+        # the roll-up's forces are of order EI / L^2, 1e-5 of EA: the absolute floor
+        # atol * max EA of NEWTON would dominate rtol and allow a moment residual of 3e-9 of
+        # M0, i.e. a closure error of that order; the case asks for its own rtol instead
+        cont, dt = _one_step(problem, float(turns), newton={**NEWTON, "atol": 1e-14})
         counts = _continuation_counts(cont)
         label = "newton+cuts"
     else:
