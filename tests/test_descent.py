@@ -101,17 +101,31 @@ def test_quasi_newton_descent_lands_on_the_inverted_frame_of_the_arc_length_meth
     assert negative_eigenvalue_count(problem) == 0
 
 
-def _fold_run(slow_cuts: int, monkeypatch) -> tuple[list[float], Continuation]:  # noqa: ANN001
+def _fold_run(slow_cuts: int, monkeypatch, predictor: str = "tangent"  # noqa: ANN001
+              ) -> tuple[list[float], list[float]]:
     """A continuation whose Newton is ``slow`` at every step size below the load 0.005 (a
-    fold that no step passes); the fallback is replaced by a plain converged Newton and
-    records the step it was called with."""
+    fold that no step passes); the fallback is replaced by a plain converged Newton.
+
+    Returns:
+        The load steps the fallback was called with, and the norm of the residual at the
+        predicted start of the first step after the first fallback (its load applied).
+    """
     problem, _ = H._frame_problem(4, SELF)
     cont = Continuation(problem, NewtonOptions(**H.NEWTON),
-                        ContinuationOptions(initial_step=0.01, slow_cuts=slow_cuts, check_stability=False))
+                        ContinuationOptions(initial_step=0.01, slow_cuts=slow_cuts, predictor=predictor,
+                                            check_stability=False))
     real = Continuation._newton
     steps: list[float] = []
+    ends: list[float] = []
+    entry: list[float] = []
 
     def newton(self, lam_from, lam_to, tight=False):  # noqa: ANN001, ANN202
+        if not tight and ends and lam_from == ends[0] and not entry:
+            problem.set_load(lam_to)
+            problem.to_vec(problem.x)
+            problem.residual(problem.x, problem.b)
+            entry.append(problem.b.norm())
+            problem.set_load(lam_from)
         if not tight and lam_from < 0.005:
             self._last_reason, self._last_iterations = "slow", 8
             return False
@@ -119,6 +133,7 @@ def _fold_run(slow_cuts: int, monkeypatch) -> tuple[list[float], Continuation]: 
 
     def fallback(self, lam_from, lam_to, start):  # noqa: ANN001, ANN202
         steps.append(lam_to - lam_from)
+        ends.append(lam_to)
         return real(self, lam_from, lam_to, True)
 
     monkeypatch.setattr(Continuation, "_newton", newton)
@@ -128,7 +143,8 @@ def _fold_run(slow_cuts: int, monkeypatch) -> tuple[list[float], Continuation]: 
     finally:
         cont.close()
     assert problem.lam == pytest.approx(0.02)
-    return steps, cont
+    assert steps and entry
+    return steps, entry
 
 
 def test_a_fold_where_newton_is_slow_at_every_step_goes_to_the_fallback_after_slow_cuts(monkeypatch):
@@ -141,48 +157,12 @@ def test_a_fold_where_newton_is_slow_at_every_step_goes_to_the_fallback_after_sl
     assert steps_old[0] == pytest.approx(ContinuationOptions().min_step)
 
 
-def _residual_after_a_fallback(predictor: str, monkeypatch) -> float:  # noqa: ANN001
-    """Norm of the residual at the predicted start of the step that follows a fallback
-    (the frame below its limit load, where Newton is forced ``slow`` up to load 0.005)."""
-    problem, _ = H._frame_problem(4, SELF)
-    cont = Continuation(problem, NewtonOptions(**H.NEWTON),
-                        ContinuationOptions(initial_step=0.01, predictor=predictor, check_stability=False))
-    real = Continuation._newton
-    entry: list[tuple[float, float]] = []
-    fallbacks: list[float] = []
-
-    def newton(self, lam_from, lam_to, tight=False):  # noqa: ANN001, ANN202
-        if not tight and fallbacks and lam_from == fallbacks[0] and not entry:
-            problem.set_load(lam_to)
-            problem.to_vec(problem.x)
-            problem.residual(problem.x, problem.b)
-            entry.append((lam_to - lam_from, problem.b.norm()))
-            problem.set_load(lam_from)
-        if not tight and lam_from < 0.005:
-            self._last_reason, self._last_iterations = "slow", 8
-            return False
-        return real(self, lam_from, lam_to, tight)
-
-    def fallback(self, lam_from, lam_to, start):  # noqa: ANN001, ANN202
-        fallbacks.append(lam_to)
-        return real(self, lam_from, lam_to, True)
-
-    monkeypatch.setattr(Continuation, "_newton", newton)
-    monkeypatch.setattr(Continuation, "_fallback", fallback)
-    try:
-        cont.advance_to(0.02)
-    finally:
-        cont.close()
-    assert fallbacks and entry
-    return entry[0][1]
-
-
 def test_tangent_predictor_restarts_the_path_after_a_fallback(monkeypatch):
     # after a fallback the secant increment is stale (here: there is none, no smooth step
     # came before), so "secant" starts the next step from the converged state itself and
     # its residual is O(dlam); "tangent" starts from x + dlam dx/dlam, O(dlam^2)
-    r_tangent = _residual_after_a_fallback("tangent", monkeypatch)
-    r_secant = _residual_after_a_fallback("secant", monkeypatch)
+    r_tangent = _fold_run(2, monkeypatch, "tangent")[1][0]
+    r_secant = _fold_run(2, monkeypatch, "secant")[1][0]
     assert r_tangent < 0.05 * r_secant, (r_tangent, r_secant)
 
 
