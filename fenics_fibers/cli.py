@@ -48,34 +48,31 @@ def echo(*args: Any, **kwargs: Any) -> None:
         print(*args, **kwargs)
 
 
-def positive(kind: type = float, allow_zero: bool = False) -> Callable[[str], Any]:
-    """argparse type: a positive (or non-negative) number."""
+def _number_type(kind: type, ok: Callable[[Any], bool], requirement: str) -> Callable[[str], Any]:
+    """argparse type: a number of ``kind`` for which ``ok`` holds (NaN never does)."""
 
     def parse(text: str) -> Any:
         try:
             value = kind(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-        if not (value >= 0 if allow_zero else value > 0) or value != value:
-            raise argparse.ArgumentTypeError(f"must be {'>= 0' if allow_zero else '> 0'}: {text}")
+        if value != value or not ok(value):
+            raise argparse.ArgumentTypeError(f"must be {requirement}: {text}")
         return value
 
     return parse
+
+
+def positive(kind: type = float, allow_zero: bool = False) -> Callable[[str], Any]:
+    """argparse type: a positive (or non-negative) number."""
+    if allow_zero:
+        return _number_type(kind, lambda v: v >= 0, ">= 0")
+    return _number_type(kind, lambda v: v > 0, "> 0")
 
 
 def nonzero(kind: type = float) -> Callable[[str], Any]:
     """argparse type: a finite number other than zero (either sign)."""
-
-    def parse(text: str) -> Any:
-        try:
-            value = kind(text)
-        except ValueError:
-            raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
-        if value == 0 or value != value or abs(value) == float("inf"):
-            raise argparse.ArgumentTypeError(f"must be a finite number other than 0: {text}")
-        return value
-
-    return parse
+    return _number_type(kind, lambda v: v != 0 and abs(v) != float("inf"), "a finite number other than 0")
 
 
 def radius_from_args(args: argparse.Namespace) -> float | None:

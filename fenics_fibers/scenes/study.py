@@ -151,8 +151,9 @@ def _run_one(study: Study, run: StudyRun, out: Path, log) -> dict:  # noqa: ANN0
         net = generate_network(LatticeParameters(z=run.z, seed=run.seed, **params))
         (out / "networks").mkdir(parents=True, exist_ok=True)
         write_msh(net, netfile)
-    newton = NewtonOptions(**{k: v for k, v in study.solver.items() if k in ("rtol", "max_rotation_step")})
-    cont = ContinuationOptions(**{k: v for k, v in study.solver.items() if k in ("initial_step", "min_step", "predictor")})
+    newton = NewtonOptions(**{k: v for k, v in study.solver.items() if k in NewtonOptions.__dataclass_fields__})
+    cont = ContinuationOptions(**{k: v for k, v in study.solver.items()
+                                  if k in ContinuationOptions.__dataclass_fields__})
     opts = TensileOptions(max_strain=study.max_strain, record_every=study.record_every, model=study.model,
                           element=study.element, radius=run.diameter / 2,
                           probes=ProbeOptions(count=run.probes, methods=tuple(study.probe_method)),
