@@ -1,7 +1,7 @@
 """Cost of one Newton iteration on a network: residual, Jacobian, factorisation, solve.
 
 Usage: python benchmarks/profile_iteration.py [--preset paper] [--z 3.7] [--diameter 0.3] [--repeat 5]
-       [--symmetric] [--fresh]
+       [--symmetric] [--fresh] [--mumps icntl_35=1 ...]
 Writes a markdown table to stdout (medians of the repeats).
 """
 
@@ -32,6 +32,8 @@ def main() -> None:
     ap.add_argument("--symmetric", action="store_true", help="LDL^T (MUMPS sym = 2) instead of LU")
     ap.add_argument("--fresh", action="store_true",
                     help="also time a factorisation on a new KSP each time (MUMPS analysis + numerical factorisation)")
+    ap.add_argument("--mumps", action="append", default=[], metavar="KEY=VALUE",
+                    help="extra MUMPS option, e.g. icntl_35=1 (block low-rank) or icntl_7=3; repeatable")
     args = ap.parse_args()
     comm = MPI.COMM_WORLD
     net = generate_network(LatticeParameters(z=args.z, seed=1, **{**preset(args.preset), "radius": args.diameter / 2}))
@@ -45,6 +47,9 @@ def main() -> None:
         times["factorization, new KSP"] = []
     prefix = unique_prefix("ffprof")
     configure_direct_solver(prefix, args.solver, symmetric=args.symmetric)
+    for item in args.mumps:
+        key, _, value = item.partition("=")
+        PETSc.Options(prefix)[f"mat_mumps_{key}"] = value
     if args.symmetric:
         p.A.setOption(PETSc.Mat.Option.SYMMETRIC, True)
     def new_ksp() -> PETSc.KSP:
@@ -75,7 +80,7 @@ def main() -> None:
     dofs = p.system.V.dofmap.index_map.size_global * p.system.V.dofmap.index_map_bs
     if comm.rank == 0:
         print(f"| preset {args.preset} z {args.z} d {args.diameter} {args.element} | dofs {dofs} | ranks {comm.size} "
-              f"| {'LDL^T' if args.symmetric else 'LU'} |")
+              f"| {'LDL^T' if args.symmetric else 'LU'} {' '.join(args.mumps)} |")
         print("| part | median (s) | first (s) |")
         print("|---|---|---|")
         for k, v in times.items():

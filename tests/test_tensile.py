@@ -134,6 +134,15 @@ def test_resume_after_interruption_reproduces(tmp_path):
     assert [float(r["k_uN_per_um"]) for r in pa] == pytest.approx([float(r["k_uN_per_um"]) for r in pb], rel=1e-10)
     meta = json.loads((tmp_path / "run" / "meta.json").read_text())
     assert meta["status"] == "complete"
+    # the step log holds the path once: the attempts the interruption lost are not kept
+
+    def path(folder):
+        log = [json.loads(line) for line in (folder / "steps.jsonl").read_text().splitlines()]
+        return [(r["method"], r["converged"]) for r in log], [(r["lam_from"], r["lam_to"]) for r in log]
+
+    (methods, lams), (ref_methods, ref_lams) = path(tmp_path / "run"), path(tmp_path / "ref")
+    assert methods == ref_methods
+    assert np.allclose(lams, ref_lams, rtol=1e-12, atol=0)
 
 
 def test_resume_refuses_other_options(tmp_path):

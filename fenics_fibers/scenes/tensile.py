@@ -175,6 +175,26 @@ def check_truss_rigidity(network: Network, source: object = None) -> None:
             "resist through fiber bending: use --model reissner or linear")
 
 
+
+def _trim_step_log(path: Path, strain: float) -> None:
+    """Drop the solver attempts logged after the checkpoint at ``strain`` (a run killed
+    between records logs steps that its resume redoes).
+
+    Args:
+        path: The run's ``steps.jsonl``.
+        strain: Strain of the checkpoint's last record (negative in compression). Steps
+            never pass a record, so every attempt made before it ends at most this far
+            from 0.
+    """
+    if not path.exists():
+        return
+    lines = path.read_text().splitlines(keepends=True)
+    sign = 1.0 if strain >= 0 else -1.0
+    keep = [line for line in lines
+            if line.strip() and sign * json.loads(line)["lam_to"] <= abs(strain) + 1e-12]
+    if len(keep) != len(lines):
+        path.write_text("".join(keep))
+
 class TensileTest:
     """A uniaxial tensile test of a network.
 
@@ -454,6 +474,8 @@ class TensileTest:
                 out.file("steps.jsonl").unlink()
         else:
             self.continuation.log_file = out.file("steps.jsonl")
+            if out.root and start > 0:
+                _trim_step_log(out.file("steps.jsonl"), self.strains[start - 1])
         self._write_meta(out, status="running")
         for index in range(start, len(self.strains)):
             strain = self.strains[index]
