@@ -4,7 +4,7 @@ PY := $(VENV)/bin/python
 MPIEXEC ?= $(VENV)/bin/mpiexec
 DEMO_OUT ?= demo-output
 
-.PHONY: venv demo test test-slow benchmarks clean
+.PHONY: venv demo test test-slow benchmarks results clean
 
 venv:
 	@bash scripts/bootstrap.sh
@@ -18,6 +18,9 @@ test: venv
 
 test-slow: venv
 	MPLBACKEND=Agg $(PY) -m pytest -q -m slow
+
+results: venv
+	@bash scripts/redraw-results.sh
 
 clean:
 	rm -rf $(DEMO_OUT) .pytest_cache
