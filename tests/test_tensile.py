@@ -294,3 +294,20 @@ def test_resume_accepts_other_solver_settings_but_not_other_physics(tmp_path):
     with pytest.raises(InputError, match="another network or other options"):
         TensileTest(net, TensileOptions(max_strain=0.15, nu=0.4, **base), comm=MPI.COMM_SELF).run(tmp_path / "a",
                                                                                                 resume=True)
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_resume_trims_the_step_log_to_the_checkpoint(tmp_path, sign):
+    """Attempts after the checkpoint's record and a line torn by a kill are dropped, in
+    tension and in compression."""
+    from fenics_fibers.scenes.tensile import _trim_step_log
+
+    log = tmp_path / "steps.jsonl"
+    entries = [(0.0, 0.05), (0.05, 0.1), (0.1, 0.1), (0.1, 0.125)]
+    text = "".join(json.dumps({"step": i, "lam_from": sign * a, "lam_to": sign * b}) + "\n"
+                   for i, (a, b) in enumerate(entries))
+    log.write_text(text + '{"step": 4, "lam_from": 0.1')
+    _trim_step_log(log, sign * 0.1)
+    kept = [json.loads(line) for line in log.read_text().splitlines()]
+    assert [r["step"] for r in kept] == [0, 1, 2]
+    assert log.read_text().endswith("\n")

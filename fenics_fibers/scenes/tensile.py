@@ -175,7 +175,6 @@ def check_truss_rigidity(network: Network, source: object = None) -> None:
             "resist through fiber bending: use --model reissner or linear")
 
 
-
 def _trim_step_log(path: Path, strain: float) -> None:
     """Drop the solver attempts logged after the checkpoint at ``strain`` (a run killed
     between records logs steps that its resume redoes).
@@ -190,10 +189,17 @@ def _trim_step_log(path: Path, strain: float) -> None:
         return
     lines = path.read_text().splitlines(keepends=True)
     sign = 1.0 if strain >= 0 else -1.0
-    keep = [line for line in lines
-            if line.strip() and sign * json.loads(line)["lam_to"] <= abs(strain) + 1e-12]
-    if len(keep) != len(lines):
+
+    def before(line: str) -> bool:
+        try:
+            return sign * float(json.loads(line)["lam_to"]) <= abs(strain) + 1e-12
+        except (ValueError, KeyError, TypeError):  # a line torn by a kill while it was written
+            return False
+
+    keep = [line if line.endswith("\n") else line + "\n" for line in lines if before(line)]
+    if keep != lines:
         path.write_text("".join(keep))
+
 
 class TensileTest:
     """A uniaxial tensile test of a network.
