@@ -71,6 +71,7 @@ VARIANTS = {
     "qn hand-over": ({}, DescentOptions(handover="qn")),
     "qn": ({}, DescentOptions(method="qn")),
     "secant predictor": ({"predictor": "secant"}, DescentOptions()),
+    "shift0 1e-3": ({}, DescentOptions(shift0=1e-3)),
 }
 
 

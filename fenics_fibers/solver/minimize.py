@@ -52,7 +52,12 @@ class DescentOptions:
             of mu from the gain ratio; ``tao`` / ``tao-ntr``: PETSc TAO Newton line
             search / trust region, for comparison.
         max_iterations: Accepted plus rejected steps before giving up.
-        mu0: Initial shift relative to the metric D.
+        mu0: Initial shift relative to the metric D (``lm``, ``qn``, and after a kick off a
+            saddle).
+        shift0: ``inertia``: the first nonzero shift of its ladder 0, shift0, 10 shift0, ...
+            (relative to D). Small, so that a slightly indefinite tangent (after a
+            rotation rebase, on a creeping floppy chain) is not damped by 1e-3 of its
+            diagonal in every soft direction (measured in docs/solver.md).
         max_rotation_step: Largest nodal rotation change per step (rad).
         check_minimum: Check the inertia of K at the end (one LDL^T factorisation).
         perturbations: How many times to perturb off a saddle.
@@ -76,6 +81,7 @@ class DescentOptions:
     method: str = "inertia"
     max_iterations: int = 400
     mu0: float = 1e-3
+    shift0: float = 1e-6
     max_rotation_step: float | None = 0.5
     check_minimum: bool = True
     perturbations: int = 3
@@ -459,9 +465,9 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
         # the smallest shift of 0, mu, 10 mu, ... that makes K + mu D positive definite
         # mu = INERTIA_TOLERANCE counts as "positive definite up to round-off"
         mu = INERTIA_TOLERANCE if mu_last <= INERTIA_TOLERANCE else mu_last / 10.0
-        if mu < o.mu0 * 1e-3:
+        if mu < o.shift0 * 1e-3:
             mu = INERTIA_TOLERANCE
-        ksp, mu, neg_k, f = _shifted_factorization(A, B, D, mu, o.mu0, prefix, comm, ksp)
+        ksp, mu, neg_k, f = _shifted_factorization(A, B, D, mu, o.shift0, prefix, comm, ksp)
         fact += f
         if neg_k >= 0:
             neg = neg_k  # inertia of K (up to round-off)
