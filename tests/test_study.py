@@ -18,6 +18,8 @@ from fenics_fibers.scenes.study import Study, parse_study, run_study
     ({"study": {"probes": [1, 2, 3]}}, "study.probes"),
     ({"study": {"preset": "huge"}}, "study.preset"),
     ({"study": {"max_strain": 9.0}}, "study.max_strain"),
+    ({"study": {"checkpoint_every": -1}}, "study.checkpoint_every"),
+    ({"study": {"checkpoint_every": "10 min"}}, "study.checkpoint_every"),
     ({"network": {"cells": 2.5}}, "network.cells"),
     ({"solver": {"rtoll": 1e-9}}, "solver.rtoll"),
     ({"studies": {}}, "studies"),
@@ -26,6 +28,11 @@ def test_bad_study_files_name_the_key(data, needle):
     with pytest.raises(SceneError) as info:
         parse_study(data, "s.toml")
     assert needle in str(info.value) and "s.toml" in str(info.value)
+
+
+def test_checkpoint_interval_is_read():
+    assert parse_study({"study": {"checkpoint_every": 60}}).checkpoint_every == 60
+    assert parse_study({}).checkpoint_every == 600.0
 
 
 def test_grid_order_and_names():

@@ -145,6 +145,47 @@ def test_resume_after_interruption_reproduces(tmp_path):
     assert np.allclose(lams, ref_lams, rtol=1e-12, atol=0)
 
 
+def test_resume_between_records_reproduces(tmp_path):
+    """With ``checkpoint_every`` a run killed inside a record interval resumes from the state
+    of its last accepted step, not from the last record, and ends as the uninterrupted run."""
+    net = small_network()
+    opts = TensileOptions(strains=[0.05, 0.1, 0.15, 0.2], probes=ProbeOptions(count=2), fields=False,
+                          continuation=ContinuationOptions(max_step=0.02))  # several steps per record
+    ref = TensileTest(net, opts, comm=MPI.COMM_SELF).run(tmp_path / "ref")
+    seen = []
+    records = [0.0] + opts.strains
+
+    def stop(lam, counters):
+        seen.append(lam)
+        if len(seen) >= 5 and min(abs(lam - r) for r in records) > 1e-9:  # inside an interval
+            raise _Interrupt
+
+    with pytest.raises(_Interrupt):
+        TensileTest(net, opts, comm=MPI.COMM_SELF).run(tmp_path / "run", progress=stop, checkpoint_every=0.0)
+    meta = json.loads(str(np.load(tmp_path / "run" / "checkpoint.npz")["meta"]))
+    done = [r["strain"] for r in meta["rows"]]
+    # the checkpoint is the state of the last accepted step, between two records
+    assert meta["partial"] is not None and meta["partial"]["lam"] == pytest.approx(seen[-1], abs=1e-15)
+    assert len(done) < len(records) and done[-1] < seen[-1] < records[len(done)]
+    assert meta["log_lines"] == len((tmp_path / "run" / "steps.jsonl").read_text().splitlines())
+    resumed = []
+    rows = TensileTest(net, opts, comm=MPI.COMM_SELF).run(
+        tmp_path / "run", resume=True, checkpoint_every=0.0, progress=lambda lam, c: resumed.append(lam))
+    assert resumed[0] > seen[-1]  # it went on from there: no step before the checkpoint is redone
+    assert len(rows) == len(ref)
+    for a, b in zip(rows, ref):
+        for key in ("stress_MPa", "modulus_MPa", "U_total", "work_uN_um", "nop"):
+            assert a[key] == pytest.approx(b[key], rel=1e-10, abs=1e-300)
+        for key in ("steps", "newton_iterations", "factorizations", "fallbacks"):
+            assert a[key] == b[key]
+    pa, pb = read_csv(tmp_path / "run" / "probes.csv"), read_csv(tmp_path / "ref" / "probes.csv")
+    assert [float(r["k_uN_per_um"]) for r in pa] == pytest.approx([float(r["k_uN_per_um"]) for r in pb], rel=1e-10)
+    log = [json.loads(line) for line in (tmp_path / "run" / "steps.jsonl").read_text().splitlines()]
+    ref_log = [json.loads(line) for line in (tmp_path / "ref" / "steps.jsonl").read_text().splitlines()]
+    assert [(r["method"], r["converged"]) for r in log] == [(r["method"], r["converged"]) for r in ref_log]
+    assert np.allclose([r["lam_to"] for r in log], [r["lam_to"] for r in ref_log], rtol=1e-12, atol=0)
+
+
 def test_resume_refuses_other_options(tmp_path):
     from fenics_fibers.errors import InputError
 
@@ -172,7 +213,9 @@ def test_sigkill_and_resume_cli(tmp_path):
     ref = _read_all(tmp_path / "ref")
     for k, delay in enumerate((1.5, 3.0, 4.5)):
         out = tmp_path / f"run{k}"
-        proc = subprocess.Popen(cli + args + ["--out", str(out)], env=env, stdout=subprocess.DEVNULL,
+        # the third run also checkpoints after every accepted step (a kill may hit one of those)
+        extra = ["--checkpoint-every", "0"] if k == 2 else []
+        proc = subprocess.Popen(cli + args + extra + ["--out", str(out)], env=env, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL)
         time.sleep(delay)
         proc.send_signal(signal.SIGKILL)
@@ -181,8 +224,8 @@ def test_sigkill_and_resume_cli(tmp_path):
         if (out / "global.csv").exists():
             rows = read_csv(out / "global.csv")
             assert all(len(r) == len(rows[0]) for r in rows)
-        res = subprocess.run(cli + args + ["--out", str(out), "--resume"] if (out / "checkpoint.npz").exists()
-                             else cli + args + ["--out", str(out)], env=env, capture_output=True, text=True)
+        res = subprocess.run(cli + args + extra + ["--out", str(out), "--resume"] if (out / "checkpoint.npz").exists()
+                             else cli + args + extra + ["--out", str(out)], env=env, capture_output=True, text=True)
         assert res.returncode == 0, res.stderr
         got = _read_all(out)
         for name in got:
@@ -199,6 +242,35 @@ def test_sigkill_and_resume_cli(tmp_path):
                         continue
                     assert va == pytest.approx(vb, rel=1e-9, abs=1e-300, nan_ok=True), (name, key)
     assert ref
+
+
+@pytest.mark.mpi(min_size=2)
+def test_resume_between_records_two_ranks(tmp_path_factory):
+    """A checkpoint between records written and resumed on 2 ranks ends as the serial run."""
+    comm = MPI.COMM_WORLD
+    net = small_network()
+    opts = TensileOptions(strains=[0.05, 0.1], probes=ProbeOptions(count=2), fields=False,
+                          continuation=ContinuationOptions(max_step=0.02))
+    folder = comm.bcast(str(tmp_path_factory.mktemp("mid")) if comm.rank == 0 else None)
+    ser = TensileTest(net, opts, comm=MPI.COMM_SELF).run(folder + f"/s{comm.rank}")
+    seen = []
+
+    def stop(lam, counters):
+        seen.append(lam)
+        if len(seen) >= 3 and min(abs(lam - r) for r in (0.0, 0.05, 0.1)) > 1e-9:
+            raise _Interrupt
+
+    with pytest.raises(_Interrupt):
+        TensileTest(net, opts, comm=comm).run(folder + "/p", progress=stop, checkpoint_every=0.0)
+    comm.Barrier()  # rank 0 writes the checkpoint; the others may leave the run first
+    meta = json.loads(str(np.load(folder + "/p/checkpoint.npz")["meta"]))
+    assert meta["partial"]["lam"] == pytest.approx(seen[-1], abs=1e-15)
+    par = TensileTest(net, opts, comm=comm).run(folder + "/p", resume=True, checkpoint_every=0.0)
+    assert len(par) == len(ser)
+    for a, b in zip(par, ser):
+        for key in ("stress_MPa", "modulus_MPa", "U_total", "nop"):
+            assert a[key] == pytest.approx(b[key], rel=1e-8, abs=1e-300, nan_ok=True)
+        assert a["steps"] == b["steps"]
 
 
 @pytest.mark.mpi(min_size=2)

@@ -85,6 +85,8 @@ def _stretch_command(sub: argparse._SubParsersAction) -> None:
     add_solver_options(p)
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--resume", action="store_true", help="continue a killed run from its checkpoint")
+    p.add_argument("--checkpoint-every", type=positive(float, allow_zero=True), default=600.0, metavar="SECONDS",
+                   help="also checkpoint between records after this much wall time (default 600 s; 0: every step)")
     p.set_defaults(func=_stretch)
 
 
@@ -109,7 +111,7 @@ def _stretch(args: argparse.Namespace) -> int:
     test = TensileTest(net, opts, source=args.network)
     with Progress(abs(test.strains[-1]), "stretch", enabled=not args.no_progress) as bar:
         try:
-            rows = test.run(args.out, resume=args.resume,
+            rows = test.run(args.out, resume=args.resume, checkpoint_every=args.checkpoint_every,
                             progress=lambda lam, c: bar.update(abs(lam), f"strain {lam:.4f}  steps {c['steps']}  "
                                                                f"newton {c['newton_iterations']}  "
                                                                f"fallbacks {c['fallbacks']}"))

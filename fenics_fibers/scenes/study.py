@@ -17,6 +17,7 @@ Example (the seed's grid, see ``benchmarks/study_paper.toml``)::
     probes = [14, 10]             # per z
     max_strain = 0.6
     record_every = 0.025
+    checkpoint_every = 600        # s of wall time between checkpoints inside a record interval
 """
 
 from __future__ import annotations
@@ -68,6 +69,7 @@ class Study:
     element: str = "P1P1"
     probe_method: list[str] = field(default_factory=lambda: ["tangent"])
     fields: bool = True
+    checkpoint_every: float = 600.0
     network: dict[str, Any] = field(default_factory=dict)
     solver: dict[str, Any] = field(default_factory=dict)
     source: str | None = None
@@ -78,7 +80,8 @@ class Study:
 
 
 _STUDY_KEYS = {"preset": str, "z": list, "diameter": list, "seeds": list, "probes": list, "max_strain": float,
-               "record_every": float, "model": str, "element": str, "probe_method": list, "fields": bool}
+               "record_every": float, "model": str, "element": str, "probe_method": list, "fields": bool,
+               "checkpoint_every": float}
 _NETWORK_KEYS = {"cells": int, "cell_size": float, "jitter": float, "min_fiber_length": float,
                  "elements_per_fiber": int}
 _SOLVER_KEYS = {"rtol": float, "max_rotation_step": float, "initial_step": float, "min_step": float,
@@ -101,6 +104,9 @@ def parse_study(data: dict[str, Any], source: object = None) -> Study:
                              value=vals)
     if not study.seeds or not all(isinstance(s, int) and not isinstance(s, bool) for s in study.seeds):
         raise SceneError("expected a list of integer seeds", file=file, field="study.seeds", value=study.seeds)
+    if study.checkpoint_every < 0:
+        raise SceneError("expected seconds >= 0 (0: after every accepted step)", file=file,
+                         field="study.checkpoint_every", value=study.checkpoint_every)
     if len(study.probes) == 1:
         study.probes = study.probes * len(study.z)
     if len(study.probes) != len(study.z):
@@ -169,7 +175,7 @@ def _run_one(study: Study, run: StudyRun, out: Path, log) -> dict:  # noqa: ANN0
             log(f"{run.name}: strain {lam:.3f}, steps {counters['steps']}, fallbacks {counters['fallbacks']}")
 
     try:
-        test.run(folder, resume=resume, progress=progress)
+        test.run(folder, resume=resume, progress=progress, checkpoint_every=study.checkpoint_every)
     finally:
         test.close()
     return {"run": run.name, "status": "complete" + (" (resumed)" if resume else ""),

@@ -175,19 +175,27 @@ def check_truss_rigidity(network: Network, source: object = None) -> None:
             "resist through fiber bending: use --model reissner or linear")
 
 
-def _trim_step_log(path: Path, strain: float) -> None:
+def _trim_step_log(path: Path, strain: float, lines: int | None = None) -> None:
     """Drop the solver attempts logged after the checkpoint at ``strain`` (a run killed
-    between records logs steps that its resume redoes).
+    between checkpoints logs steps that its resume redoes).
 
     Args:
         path: The run's ``steps.jsonl``.
         strain: Strain of the checkpoint's last record (negative in compression). Steps
             never pass a record, so every attempt made before it ends at most this far
             from 0.
+        lines: Lines the log had when the checkpoint was written (checkpoints since
+            2026-12-17; needed for one written between records, where attempts past
+            its strain were made before it); keeps exactly those.
     """
     if not path.exists():
         return
-    lines = path.read_text().splitlines(keepends=True)
+    text = path.read_text().splitlines(keepends=True)
+    if lines is not None:
+        keep = [line for line in text[:lines] if line.endswith("\n")]
+        if keep != text:
+            path.write_text("".join(keep))
+        return
     sign = 1.0 if strain >= 0 else -1.0
 
     def before(line: str) -> bool:
@@ -196,8 +204,8 @@ def _trim_step_log(path: Path, strain: float) -> None:
         except (ValueError, KeyError, TypeError):  # a line torn by a kill while it was written
             return False
 
-    keep = [line if line.endswith("\n") else line + "\n" for line in lines if before(line)]
-    if keep != lines:
+    keep = [line if line.endswith("\n") else line + "\n" for line in text if before(line)]
+    if keep != text:
         path.write_text("".join(keep))
 
 
@@ -410,7 +418,16 @@ class TensileTest:
         return any(meta["fingerprint"] == self._fingerprint(replace(self.options, max_strain=m, strains=None))
                    for m in candidates)
 
-    def _save(self, out: ResultFolder, next_index: int) -> None:
+    def _save(self, out: ResultFolder, next_index: int, partial: dict | None = None) -> None:
+        """Write checkpoint.npz: the state, the continuation's state and the tables so far.
+
+        Args:
+            out: The run's folder.
+            next_index: Index of the next record to make.
+            partial: For a checkpoint between records: ``{"lam", "elapsed", "counts0"}``
+                (the state's strain, the wall time (s) spent on the record interval so
+                far, the counters at its start); None at a record.
+        """
         state = gather_state(self.problem)
         cstate = self.continuation.get_state()
         arrays = {f"state_{k}": v for k, v in state.items()}
@@ -424,9 +441,19 @@ class TensileTest:
                 "work_points": self._work_points,
                 "rows": self.rows, "probe_rows": self.probe_rows, "bead_rows": self.bead_rows,
                 "timings": self.timings,
-                "fields": self._fields, "snaps": [asdict(sn) for sn in self.continuation.snaps]}
+                "fields": self._fields, "snaps": [asdict(sn) for sn in self.continuation.snaps],
+                "partial": partial, "log_lines": self._log_lines(out)}
         arrays["meta"] = np.array(json.dumps(meta, default=float))
         out.save_npz("checkpoint.npz", arrays)
+
+    def _log_lines(self, out: ResultFolder) -> int | None:
+        """Complete lines of steps.jsonl now (the same on every rank)."""
+        n = None
+        if out.root:
+            path = out.file("steps.jsonl")
+            n = sum(1 for line in path.read_text().splitlines(keepends=True) if line.endswith("\n")) \
+                if path.exists() else 0
+        return self.comm.bcast(n, root=0)
 
     def _load(self, out: ResultFolder) -> int:
         data = out.load_npz("checkpoint.npz")
@@ -452,6 +479,8 @@ class TensileTest:
         self.timings = meta["timings"]
         self._fields = [tuple(f) for f in meta["fields"]]
         self.continuation.snaps = [SnapEvent(**sn) for sn in meta["snaps"]]
+        self._partial = meta.get("partial")
+        self._checkpoint_log_lines = meta.get("log_lines")
         if "fingerprint2" not in meta:
             # upgrade an older checkpoint at once: a later resume must not depend on the
             # old schedule, which meta.json stops recording as soon as this run rewrites it
@@ -460,19 +489,25 @@ class TensileTest:
 
     # -------------------------------------------------------------------- run
     def run(self, out_dir: str | Path, resume: bool = False,
-            progress: Callable[[float, dict], None] | None = None) -> list[dict]:
+            progress: Callable[[float, dict], None] | None = None,
+            checkpoint_every: float | None = None) -> list[dict]:
         """Stretch to the last recorded strain, writing results as each record completes.
 
         Args:
             out_dir: Output folder.
             resume: Continue from the folder's checkpoint.
             progress: Optional callback ``progress(strain, counters)`` after each step.
+            checkpoint_every: Also write the checkpoint after an accepted step once this
+                much wall time (s) has passed since the last one (None: at records only).
+                A record interval near the critical strain can take hours; a resume then
+                continues from the last such state, not from the last record.
 
         Returns:
             The global rows.
         """
         out = ResultFolder(out_dir, self.comm)
         self._fields: list[tuple[float, str]] = []
+        self._partial = self._checkpoint_log_lines = None
         start = self._load(out) if resume else 0
         if not resume:
             self.continuation.log_file = out.file("steps.jsonl")
@@ -480,16 +515,28 @@ class TensileTest:
                 out.file("steps.jsonl").unlink()
         else:
             self.continuation.log_file = out.file("steps.jsonl")
-            if out.root and start > 0:
-                _trim_step_log(out.file("steps.jsonl"), self.strains[start - 1])
+            if out.root and (start > 0 or self._partial):
+                _trim_step_log(out.file("steps.jsonl"), self.strains[start - 1] if start > 0 else 0.0,
+                               lines=self._checkpoint_log_lines)
         self._write_meta(out, status="running")
+        last_save = time.perf_counter()
         for index in range(start, len(self.strains)):
             strain = self.strains[index]
             t0 = time.perf_counter()
             counts0 = dict(self.continuation.counters)
+            if self._partial is not None:  # resumed between records: the interval goes on
+                t0 -= float(self._partial["elapsed"])
+                counts0 = dict(self._partial["counts0"])
+                self._partial = None
 
-            def on_step(lam: float) -> None:
+            def on_step(lam: float, index: int = index, t0: float = t0, counts0: dict = counts0) -> None:
+                nonlocal last_save
                 self._on_step(lam)
+                now = time.perf_counter()
+                # rank 0's clock decides: the checkpoint is collective
+                if checkpoint_every is not None and self.comm.bcast(now - last_save >= checkpoint_every, root=0):
+                    self._save(out, index, partial={"lam": lam, "elapsed": now - t0, "counts0": counts0})
+                    last_save = time.perf_counter()
                 if progress is not None:
                     progress(lam, self.continuation.counters)
 
@@ -522,6 +569,7 @@ class TensileTest:
             if self.options.fields:
                 self._write_fields(out, index, strain)
             self._save(out, index + 1)
+            last_save = time.perf_counter()
             self._write_tables(out)
             # a collective point: free what Python dropped on this communicator
             petsc_garbage_cleanup(self.comm)

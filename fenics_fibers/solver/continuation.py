@@ -537,6 +537,7 @@ class Continuation:
                 if self._last_iterations <= o.easy_iterations:
                     self.step = min(self.step * o.grow, o.max_step or np.inf)
                 if on_step:
+                    self._cascade = (streak, smooth_step, last_step)  # for a checkpoint taken here
                     on_step(lam)
                 continue
             restore(p, start)
