@@ -167,12 +167,15 @@ def _run_one(study: Study, run: StudyRun, out: Path, log) -> dict:  # noqa: ANN0
     resume = (folder / "checkpoint.npz").exists()
     t0 = time.perf_counter()
     test = TensileTest(net, opts, comm=MPI.COMM_SELF, source=str(netfile))
-    last = [0.0]
+    last = [0.0, time.perf_counter()]
 
     def progress(lam: float, counters: dict) -> None:
-        if lam - last[0] >= 0.05 or lam >= study.max_strain - 1e-12:
-            last[0] = lam
-            log(f"{run.name}: strain {lam:.3f}, steps {counters['steps']}, fallbacks {counters['fallbacks']}")
+        # every 5 % of strain, and every 10 min (a record interval in a snap cascade takes hours)
+        now = time.perf_counter()
+        if lam - last[0] >= 0.05 or lam >= study.max_strain - 1e-12 or now - last[1] >= 600.0:
+            last[0], last[1] = lam, now
+            log(f"{run.name}: strain {lam:.4f}, steps {counters['steps']}, fallbacks {counters['fallbacks']}, "
+                f"{now - t0:.0f} s")
 
     try:
         test.run(folder, resume=resume, progress=progress, checkpoint_every=study.checkpoint_every)
