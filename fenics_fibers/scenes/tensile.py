@@ -480,12 +480,16 @@ class TensileTest:
         self._fields = [tuple(f) for f in meta["fields"]]
         self.continuation.snaps = [SnapEvent(**sn) for sn in meta["snaps"]]
         self._partial = meta.get("partial")
-        self._checkpoint_log_lines = meta.get("log_lines")
+        start = int(meta["next_index"])
+        if out.root and (start > 0 or self._partial):
+            # the step log is part of the state: drop the attempts made after the checkpoint
+            _trim_step_log(out.file("steps.jsonl"), self.strains[start - 1] if start > 0 else 0.0,
+                           lines=meta.get("log_lines"))
         if "fingerprint2" not in meta:
             # upgrade an older checkpoint at once: a later resume must not depend on the
             # old schedule, which meta.json stops recording as soon as this run rewrites it
-            self._save(out, int(meta["next_index"]))
-        return int(meta["next_index"])
+            self._save(out, start)
+        return start
 
     # -------------------------------------------------------------------- run
     def run(self, out_dir: str | Path, resume: bool = False,
@@ -507,17 +511,11 @@ class TensileTest:
         """
         out = ResultFolder(out_dir, self.comm)
         self._fields: list[tuple[float, str]] = []
-        self._partial = self._checkpoint_log_lines = None
-        start = self._load(out) if resume else 0
-        if not resume:
-            self.continuation.log_file = out.file("steps.jsonl")
-            if out.root and out.file("steps.jsonl").exists():
-                out.file("steps.jsonl").unlink()
-        else:
-            self.continuation.log_file = out.file("steps.jsonl")
-            if out.root and (start > 0 or self._partial):
-                _trim_step_log(out.file("steps.jsonl"), self.strains[start - 1] if start > 0 else 0.0,
-                               lines=self._checkpoint_log_lines)
+        self._partial = None
+        start = self._load(out) if resume else 0  # (a resume also trims the step log)
+        self.continuation.log_file = out.file("steps.jsonl")
+        if not resume and out.root and out.file("steps.jsonl").exists():
+            out.file("steps.jsonl").unlink()
         self._write_meta(out, status="running")
         last_save = time.perf_counter()
         for index in range(start, len(self.strains)):
