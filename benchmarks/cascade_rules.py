@@ -15,7 +15,9 @@ with each solver variant:
 ``qn hand-over``   inertia descent -> preconditioned L-BFGS;
 ``qn``             preconditioned L-BFGS descent alone;
 ``secant predictor`` after a fallback, extrapolate the last smooth step (the default
-                   before 2026-12-17) instead of the tangent rate at the new state.
+                   before 2026-12-17) instead of the tangent rate at the new state;
+``lm``             Levenberg-Marquardt descent alone;
+``inertia N -> lm`` the inertia stage cut at N iterations, LM (up to 400) from there.
 
 The records at the end of the interval are equilibria and stable for every variant, but
 a cascade is path dependent (a different sequence of descents can end in a different
@@ -72,6 +74,9 @@ VARIANTS = {
     "qn": ({}, DescentOptions(method="qn")),
     "secant predictor": ({"predictor": "secant"}, DescentOptions()),
     "shift0 1e-3": ({}, DescentOptions(shift0=1e-3)),
+    "lm": ({}, DescentOptions(method="lm")),
+    "inertia 150 -> lm": ({}, DescentOptions(max_iterations=150, handover_iterations=400)),
+    "inertia 60 -> lm": ({}, DescentOptions(max_iterations=60, handover_iterations=400)),
 }
 
 

@@ -193,6 +193,45 @@ def test_lm_takes_a_larger_shift_when_the_shifted_tangent_is_singular():
     assert float(system.nodal_values([1])[0, 1]) > 0
 
 
+def _column_past_buckling(descent: DescentOptions):  # noqa: ANN202
+    """Clamped-free column (N = 16, L/r = 300) asked for 2 P_cr in one step: Newton lands on
+    the straight, unstable branch and the stability check descends to the buckled one."""
+    r = H.LENGTH / 300
+    pcr = math.pi**2 * H.Section(r).EI / (4 * H.LENGTH**2)
+    net, system = H._beam(16, r, H.P1P1, SELF)
+    problem = StaticProblem(system, [Constraint("root", range(6))],
+                            [NodalLoad("tip", force=lambda lam: lam * pcr * (-H.AXIS + 1e-4 * H.NORMAL))])
+    cont = Continuation(problem, newton=NewtonOptions(**H.NEWTON),
+                        options=ContinuationOptions(initial_step=2.0, polish=1.0), descent=descent)
+    return cont, problem, net
+
+
+def test_handover_has_its_own_iteration_limit():
+    """The inertia stage cut at 60 iterations hands over to LM, which needs 200-300 more
+    on this slide (measured 269): with the stage's own limit (the default) LM stops at 60
+    too and the run fails; with ``handover_iterations = 400`` it ends on the buckled branch."""
+    from fenics_fibers.errors import ConvergenceError
+
+    cont, _, _ = _column_past_buckling(DescentOptions(max_iterations=60))
+    try:
+        with pytest.raises(ConvergenceError, match="unstable"):
+            cont.advance_to(2.0)
+    finally:
+        cont.close()
+    cont, problem, net = _column_past_buckling(DescentOptions(max_iterations=60, handover_iterations=400))
+    try:
+        cont.advance_to(2.0)
+    finally:
+        cont.close()
+    stages = [s for s in cont.log if s.method.startswith("stability")]
+    assert [s.reason for s in stages] == ["max_iterations", "converged"]
+    assert stages[0].iterations == 60 and 60 < stages[1].iterations <= 400
+    assert negative_eigenvalue_count(problem) == 0
+    # the buckled state: the elastica's tip rotation (discretisation error of N = 16)
+    tip = float(np.linalg.norm(problem.system.total_rotation(net.groups["tip"])[0]))
+    assert tip == pytest.approx(H.postbuckling_angle(2.0), rel=2e-3)
+
+
 @pytest.mark.mpi(min_size=2)
 @pytest.mark.parametrize("method", ["qn", "inertia"])
 def test_descent_two_ranks_equal_one_rank(method):

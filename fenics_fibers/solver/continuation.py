@@ -376,7 +376,10 @@ class Continuation:
         if res.converged or self.descent.method != "inertia" or hand == "none" or res.reason not in (
                 "stagnation", "max_iterations", "line_search"):
             return res, "descent"
-        lm = energy_descent(p, replace(self.descent, method=hand), self.newton, tolerances=self.solver.tolerances)
+        stage = replace(self.descent, method=hand)
+        if self.descent.handover_iterations is not None:
+            stage = replace(stage, max_iterations=self.descent.handover_iterations)
+        lm = energy_descent(p, stage, self.newton, tolerances=self.solver.tolerances)
         self._rebased(lm)
         self.counters["factorizations"] += lm.factorizations
         fn, mn = p.residual_norms(p.b)

@@ -71,6 +71,8 @@ class DescentOptions:
             ``rotation_update = "total"``).
         handover: The method an ``inertia`` descent hands over to when it stagnates or
             runs out of iterations (``lm``, ``qn`` or ``none``), from the state it reached.
+        handover_iterations: ``max_iterations`` of the method handed over to (``None``:
+            the same as the ``inertia`` stage's).
         qn_iterations: Accepted plus rejected steps of the ``qn`` method (each costs a
             residual and a solve, not a factorisation).
         qn_memory: Correction pairs kept by ``qn`` (L-BFGS memory).
@@ -88,6 +90,7 @@ class DescentOptions:
     perturbation: float = 1e-3
     negative_curvature: bool = True
     handover: str = "lm"
+    handover_iterations: int | None = None
     rebase: bool = True
     qn_iterations: int = 4000
     qn_memory: int = 10
