@@ -123,6 +123,22 @@ def test_solve_scene_with_unknown_key(tmp_path, net_file):
     check_one_line(cli("solve", scene, "--out", tmp_path / "out"), str(scene), "solver.rtoll", "unknown key")
 
 
+def test_solve_scene_with_unknown_descent(tmp_path, net_file):
+    path, _ = net_file
+    scene = tmp_path / "s.toml"
+    scene.write_text(f'[mesh]\nfile = "{path}"\n[steps]\nvalues = [1.0]\n[solver]\ndescent = "newton"\n')
+    check_one_line(cli("solve", scene, "--out", tmp_path / "out"), str(scene), "solver.descent", "unknown descent")
+
+
+def test_stretch_with_zero_descent_iterations(tmp_path, net_file):
+    path, _ = net_file
+    res = cli("stretch", path, "--descent-iterations", "0", "--out", tmp_path / "o", "--no-progress")
+    # argparse: the usage, then one error line naming the option
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert "--descent-iterations" in res.stderr.strip().splitlines()[-1] and "> 0" in res.stderr
+    assert not (tmp_path / "o").exists()
+
+
 def test_vtu_with_nan_coordinates(tmp_path, net_file):
     _, net = net_file
     x = net.nodes.copy()

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+
 import pytest
 
 from fenics_fibers.errors import SceneError
@@ -20,6 +22,11 @@ from fenics_fibers.scenes.study import Study, parse_study, run_study
     ({"study": {"max_strain": 9.0}}, "study.max_strain"),
     ({"study": {"checkpoint_every": -1}}, "study.checkpoint_every"),
     ({"study": {"checkpoint_every": "10 min"}}, "study.checkpoint_every"),
+    ({"solver": {"descent": "newton"}}, "solver.descent"),
+    ({"solver": {"descent_iterations": 0}}, "solver.descent_iterations"),
+    ({"solver": {"descent_iterations": 1.5}}, "solver.descent_iterations"),
+    ({"solver": {"handover": "tao"}}, "solver.handover"),
+    ({"solver": {"handover_iterations": -3}}, "solver.handover_iterations"),
     ({"network": {"cells": 2.5}}, "network.cells"),
     ({"solver": {"rtoll": 1e-9}}, "solver.rtoll"),
     ({"studies": {}}, "studies"),
@@ -33,6 +40,15 @@ def test_bad_study_files_name_the_key(data, needle):
 def test_checkpoint_interval_is_read():
     assert parse_study({"study": {"checkpoint_every": 60}}).checkpoint_every == 60
     assert parse_study({}).checkpoint_every == 600.0
+
+
+def test_descent_keys_reach_the_runs(tmp_path):
+    study = parse_study({"study": {"preset": "tiny", "z": [3.7], "diameter": [0.2], "seeds": [1], "probes": [2],
+                                   "max_strain": 0.05, "record_every": 0.05, "fields": False},
+                         "solver": {"descent": "lm", "descent_iterations": 123}})
+    assert [s["status"] for s in run_study(study, tmp_path, quiet=True)] == ["complete"]
+    meta = json.loads((tmp_path / "runs" / "z3.7_d0.2_s1" / "meta.json").read_text())
+    assert meta["options"]["descent"]["method"] == "lm" and meta["options"]["descent"]["max_iterations"] == 123
 
 
 def test_grid_order_and_names():

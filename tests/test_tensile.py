@@ -197,6 +197,21 @@ def test_resume_refuses_other_options(tmp_path):
                     comm=MPI.COMM_SELF).run(tmp_path, resume=True)
 
 
+def test_resume_with_another_descent_method(tmp_path):
+    """The descent is solver strategy, like the Newton and continuation options: a run may go
+    on with another one (here also to a larger strain), and meta.json says which was used."""
+    from fenics_fibers.solver.minimize import DescentOptions
+
+    net = small_network(cells=3)
+    base = dict(record_every=0.05, probes=ProbeOptions(count=0), fields=False)
+    TensileTest(net, TensileOptions(max_strain=0.05, **base), comm=MPI.COMM_SELF).run(tmp_path)
+    rows = TensileTest(net, TensileOptions(max_strain=0.1, descent=DescentOptions(method="qn", max_iterations=50),
+                                           **base), comm=MPI.COMM_SELF).run(tmp_path, resume=True)
+    assert [r["strain"] for r in rows] == pytest.approx([0.0, 0.05, 0.1])
+    used = json.loads((tmp_path / "meta.json").read_text())["options"]["descent"]
+    assert used["method"] == "qn" and used["max_iterations"] == 50
+
+
 def _read_all(folder):
     return {name: (folder / name).read_text() for name in ("global.csv", "probes.csv")}
 

@@ -23,6 +23,10 @@ def add_solver_options(p: argparse.ArgumentParser) -> None:
                    "largest reaction (default 1e-10)")
     g.add_argument("--max-rotation-step", type=positive(), default=0.5, help="largest nodal rotation per Newton "
                    "iteration in rad (default 0.5)")
+    g.add_argument("--descent", default="inertia", choices=["inertia", "lm", "qn"],
+                   help="energy descent where Newton cannot follow a snap (default inertia; docs/solver.md)")
+    g.add_argument("--descent-iterations", type=positive(int), default=400, metavar="N",
+                   help="iterations of a descent before it hands over to LM (default 400)")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
@@ -31,6 +35,13 @@ def newton_from_args(args: argparse.Namespace):  # noqa: ANN201
     from fenics_fibers.solver.newton import NewtonOptions
 
     return NewtonOptions(rtol=args.rtol, max_rotation_step=args.max_rotation_step)
+
+
+def descent_from_args(args: argparse.Namespace):  # noqa: ANN201
+    """DescentOptions from the shared options (the LM hand-over keeps the default 400)."""
+    from fenics_fibers.solver.minimize import DescentOptions
+
+    return DescentOptions(method=args.descent, max_iterations=args.descent_iterations, handover_iterations=400)
 
 
 class Progress:
@@ -107,7 +118,8 @@ def _stretch(args: argparse.Namespace) -> int:
                           displacement=args.probe_displacement)
     opts = TensileOptions(axis=args.axis, max_strain=args.max_strain, record_every=args.record_every, model=args.model,
                           element=args.element, E=args.E, nu=args.nu, radius=radius_from_args(args), probes=probes,
-                          fields=not args.no_fields, newton=newton_from_args(args))
+                          fields=not args.no_fields, newton=newton_from_args(args),
+                          descent=descent_from_args(args))
     test = TensileTest(net, opts, source=args.network)
     with Progress(abs(test.strains[-1]), "stretch", enabled=not args.no_progress) as bar:
         try:

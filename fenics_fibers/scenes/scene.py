@@ -24,7 +24,7 @@ from fenics_fibers.errors import FibersError, SceneError
 from fenics_fibers.network.model import Network
 from fenics_fibers.problem import COMPONENTS, Constraint, NodalLoad
 from fenics_fibers.scenes.expressions import compile_expression
-from fenics_fibers.scenes.schema import Checker, read_toml
+from fenics_fibers.scenes.schema import DESCENT_KEYS, Checker, descent_from_table, read_toml
 
 __all__ = ["Scene", "SupportSpec", "LoadSpec", "load_scene", "parse_scene", "run_scene", "save_failure"]
 
@@ -62,7 +62,8 @@ class Scene:
         model, element, rotation_update: Beam model and discretisation.
         supports, loads: Boundary conditions.
         steps: Recorded values of the load parameter t (increasing from 0).
-        solver: Solver options (keys of NewtonOptions and ContinuationOptions).
+        solver: Solver options (keys of NewtonOptions and ContinuationOptions, and the
+            descent keys of :data:`~fenics_fibers.scenes.schema.DESCENT_KEYS`).
         fields: Write VTU fields per step.
         groups: Vertex groups to report (default: all).
         source: The scene file, for messages.
@@ -89,7 +90,7 @@ _SOLVER_KEYS = {
     "rtol": float, "atol": float, "max_iterations": int, "line_search": str, "max_rotation_step": float,
     "max_displacement_step": float, "lag_jacobian": int, "linear_solver": str,
     "initial_step": float, "min_step": float, "max_step": float, "fallback": str, "predictor": str,
-    "check_stability": bool,
+    "check_stability": bool, **{k: t for k, (_, t) in DESCENT_KEYS.items()},
 }
 
 
@@ -186,6 +187,7 @@ def parse_scene(data: dict[str, Any], source: str | os.PathLike | None = None) -
             raise SceneError("load steps must increase from 0", file=file, field="steps.values", value=v)
         prev = v
     solver = ck.table(data.get("solver", {}), "solver", _SOLVER_KEYS)
+    descent_from_table(solver, file)  # checked now, not at the first snap
     out = ck.table(data.get("output", {}), "output", {"fields": bool, "groups": list})
     mesh_path = Path(mesh["file"])
     if not mesh_path.is_absolute():
@@ -279,9 +281,11 @@ def run_scene(scene: Scene, out_dir: str | os.PathLike, comm: Any = None) -> lis
     problem = StaticProblem(system, constraints, loads)
     nkeys = {k for k in scene.solver if k in NewtonOptions.__dataclass_fields__}
     newton = NewtonOptions(**{k: scene.solver[k] for k in nkeys})
-    cont_opts = ContinuationOptions(**{k: v for k, v in scene.solver.items() if k not in nkeys})
+    cont_opts = ContinuationOptions(**{k: v for k, v in scene.solver.items()
+                                       if k not in nkeys and k not in DESCENT_KEYS})
     out = ResultFolder(out_dir, comm)
-    cont = Continuation(problem, newton, cont_opts, log_file=out.file("steps.jsonl"))
+    cont = Continuation(problem, newton, cont_opts, descent=descent_from_table(scene.solver, scene.source),
+                        log_file=out.file("steps.jsonl"))
     if out.root and out.file("steps.jsonl").exists():
         out.file("steps.jsonl").unlink()
     node_rows: list[dict] = []

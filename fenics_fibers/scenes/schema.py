@@ -15,7 +15,7 @@ import numpy as np
 
 from fenics_fibers.errors import SceneError
 
-__all__ = ["Checker", "read_toml"]
+__all__ = ["DESCENT_KEYS", "Checker", "descent_from_table", "read_toml"]
 
 
 def read_toml(path: str | os.PathLike) -> dict[str, Any]:
@@ -80,3 +80,34 @@ class Checker:
         if not (np.isfinite(v) and v > 0):
             raise SceneError("must be positive", file=self.file, field=name, value=v)
         return float(v)
+
+
+#: Keys of a ``[solver]`` table that set the energy-descent fallback, and the
+#: :class:`~fenics_fibers.solver.minimize.DescentOptions` field each one sets.
+DESCENT_KEYS = {"descent": ("method", str), "descent_iterations": ("max_iterations", int),
+                "handover": ("handover", str), "handover_iterations": ("handover_iterations", int)}
+
+
+def descent_from_table(solver: dict[str, Any], file: object = None, where: str = "solver"):  # noqa: ANN201
+    """The descent options set by a ``[solver]`` table (other keys are ignored).
+
+    Args:
+        solver: The parsed table (types already checked).
+        file: The file named in the messages.
+        where: The table's name in the messages.
+
+    Returns:
+        A :class:`~fenics_fibers.solver.minimize.DescentOptions`.
+
+    Raises:
+        SceneError: An unknown method or a non-positive iteration count, naming the key.
+    """
+    from fenics_fibers.errors import InputError
+    from fenics_fibers.solver.minimize import DescentOptions
+
+    fields = {DESCENT_KEYS[k][0]: v for k, v in solver.items() if k in DESCENT_KEYS}
+    try:
+        return DescentOptions(**fields)
+    except InputError as exc:
+        key = next(k for k, (f, _) in DESCENT_KEYS.items() if f == exc.field or k == exc.field)
+        raise SceneError(exc.message, file=file, field=f"{where}.{key}", value=exc.value) from None

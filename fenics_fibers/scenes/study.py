@@ -18,6 +18,11 @@ Example (the seed's grid, see ``benchmarks/study_paper.toml``)::
     max_strain = 0.6
     record_every = 0.025
     checkpoint_every = 600        # s of wall time between checkpoints inside a record interval
+
+    [solver]                      # optional: Newton and continuation keys, and the descent
+    descent = "inertia"           # inertia (default), lm or qn (docs/solver.md)
+    descent_iterations = 400      # before the inertia descent hands over to LM
+    handover_iterations = 400     # of the LM hand-over
 """
 
 from __future__ import annotations
@@ -29,7 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from fenics_fibers.errors import SceneError
-from fenics_fibers.scenes.schema import Checker, read_toml
+from fenics_fibers.scenes.schema import DESCENT_KEYS, Checker, descent_from_table, read_toml
 
 __all__ = ["StudyRun", "Study", "load_study", "parse_study", "run_study"]
 
@@ -85,7 +90,7 @@ _STUDY_KEYS = {"preset": str, "z": list, "diameter": list, "seeds": list, "probe
 _NETWORK_KEYS = {"cells": int, "cell_size": float, "jitter": float, "min_fiber_length": float,
                  "elements_per_fiber": int}
 _SOLVER_KEYS = {"rtol": float, "max_rotation_step": float, "initial_step": float, "min_step": float,
-                "predictor": str}
+                "predictor": str, **{k: t for k, (_, t) in DESCENT_KEYS.items()}}
 
 
 def parse_study(data: dict[str, Any], source: object = None) -> Study:
@@ -96,6 +101,7 @@ def parse_study(data: dict[str, Any], source: object = None) -> Study:
     st = ck.table(data.get("study", {}), "study", _STUDY_KEYS)
     net = ck.table(data.get("network", {}), "network", _NETWORK_KEYS)
     sol = ck.table(data.get("solver", {}), "solver", _SOLVER_KEYS)
+    descent_from_table(sol, file)  # checked now, not hours into a run
     study = Study(**st, network=net, solver=sol, source=file)
     for name in ("z", "diameter"):
         vals = getattr(study, name)
@@ -163,7 +169,8 @@ def _run_one(study: Study, run: StudyRun, out: Path, log) -> dict:  # noqa: ANN0
     opts = TensileOptions(max_strain=study.max_strain, record_every=study.record_every, model=study.model,
                           element=study.element, radius=run.diameter / 2,
                           probes=ProbeOptions(count=run.probes, methods=tuple(study.probe_method)),
-                          fields=study.fields, newton=newton, continuation=cont)
+                          fields=study.fields, newton=newton, continuation=cont,
+                          descent=descent_from_table(study.solver, study.source))
     resume = (folder / "checkpoint.npz").exists()
     t0 = time.perf_counter()
     test = TensileTest(net, opts, comm=MPI.COMM_SELF, source=str(netfile))

@@ -46,6 +46,7 @@ from fenics_fibers.scenes.beads import BeadOptions, BeadProbes, choose_bead_cent
 from fenics_fibers.scenes.probes import LocalProbes, ProbeOptions
 from fenics_fibers.solver.continuation import Continuation, ContinuationOptions, SnapEvent
 from fenics_fibers.solver.newton import NewtonOptions, petsc_garbage_cleanup
+from fenics_fibers.solver.minimize import DescentOptions
 from fenics_fibers.solver.state import gather_dof_vector, gather_state, scatter_dof_vector, scatter_state
 from fenics_fibers.solver.tangent import Tangent
 
@@ -116,6 +117,7 @@ class TensileOptions:
             (sets ``continuation.check_stability``).
         newton: Newton options.
         continuation: Continuation options.
+        descent: Options of the energy-descent fallback (method and iteration limits).
     """
 
     axis: str = "y"
@@ -134,6 +136,7 @@ class TensileOptions:
     check_stability: bool = True
     newton: NewtonOptions = field(default_factory=NewtonOptions)
     continuation: ContinuationOptions = field(default_factory=ContinuationOptions)
+    descent: DescentOptions = field(default_factory=DescentOptions)
 
     def record_points(self) -> list[float]:
         """The recorded strains, validated (from 0, strictly monotonic)."""
@@ -256,7 +259,7 @@ class TensileTest:
         self.problem = StaticProblem(self.system, self.supports + [
             Constraint(self.loaded, [comp], lambda lam: lam * L)])
         o.continuation.check_stability = o.check_stability
-        self.continuation = Continuation(self.problem, o.newton, o.continuation,
+        self.continuation = Continuation(self.problem, o.newton, o.continuation, descent=o.descent,
                                          work_of=lambda: self.axial_force() * L)
         self.probes = None
         if o.probes.count > 0 or o.probes.nodes is not None:
@@ -384,6 +387,9 @@ class TensileTest:
         """Hash of the network and the options (if not ``schedule``: without the strain
         schedule and the solver options)."""
         opts = (options or self.options).as_dict()
+        # the descent method is solver strategy, and checkpoints written before it was an
+        # option must keep their fingerprints
+        opts.pop("descent", None)
         if not schedule:
             # the schedule may grow, and the solver strategy may change, on a resume (a
             # stuck run can continue with other solver settings); the physics may not

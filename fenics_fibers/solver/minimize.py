@@ -96,6 +96,27 @@ class DescentOptions:
     qn_memory: int = 10
     qn_refresh: int = 20
 
+    def __post_init__(self) -> None:
+        from fenics_fibers.errors import InputError
+
+        if self.method not in DESCENT_METHODS:
+            raise InputError(f"unknown descent method (use {', '.join(DESCENT_METHODS)})", field="descent",
+                             value=self.method)
+        if self.handover not in HANDOVERS:
+            raise InputError(f"unknown hand-over method (use {', '.join(HANDOVERS)})", field="handover",
+                             value=self.handover)
+        for name in ("max_iterations", "handover_iterations"):
+            v = getattr(self, name)
+            if v is None and name == "handover_iterations":
+                continue
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise InputError("expected a positive integer", field=name, value=v)
+
+
+#: Methods of :func:`energy_descent`, and those an ``inertia`` descent can hand over to.
+DESCENT_METHODS = ("inertia", "lm", "qn", "tao", "tao-ntr")
+HANDOVERS = ("lm", "qn", "none")
+
 
 @dataclass
 class DescentResult:
@@ -320,7 +341,7 @@ def energy_descent(problem: StaticProblem, options: DescentOptions | None = None
         return _qn_descent(problem, o, newton or NewtonOptions(), tolerances)
     from fenics_fibers.errors import InputError
 
-    raise InputError("unknown descent method (use inertia, qn or lm)", field="descent.method", value=o.method)
+    raise InputError(f"unknown descent method (use {', '.join(DESCENT_METHODS)})", field="descent", value=o.method)
 
 
 class _Context:
