@@ -26,7 +26,8 @@ def add_solver_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--descent", default="inertia", choices=["inertia", "lm", "qn"],
                    help="energy descent where Newton cannot follow a snap (default inertia; docs/solver.md)")
     g.add_argument("--descent-iterations", type=positive(int), default=400, metavar="N",
-                   help="iterations of a descent before it hands over to LM (default 400)")
+                   help="iteration limit of an inertia or lm descent; an inertia descent then hands over "
+                   "to LM, which has 400 (default 400)")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 

@@ -109,5 +109,5 @@ def descent_from_table(solver: dict[str, Any], file: object = None, where: str =
     try:
         return DescentOptions(**fields)
     except InputError as exc:
-        key = next(k for k, (f, _) in DESCENT_KEYS.items() if f == exc.field or k == exc.field)
+        key = next((k for k, (f, _) in DESCENT_KEYS.items() if f == exc.field or k == exc.field), exc.field)
         raise SceneError(exc.message, file=file, field=f"{where}.{key}", value=exc.value) from None

@@ -21,7 +21,7 @@ Example (the seed's grid, see ``benchmarks/study_paper.toml``)::
 
     [solver]                      # optional: Newton and continuation keys, and the descent
     descent = "inertia"           # inertia (default), lm or qn (docs/solver.md)
-    descent_iterations = 400      # before the inertia descent hands over to LM
+    descent_iterations = 400      # limit of an inertia (then: LM hand-over) or lm descent
     handover_iterations = 400     # of the LM hand-over
 """
 

@@ -45,8 +45,8 @@ from fenics_fibers.problem import Constraint, StaticProblem
 from fenics_fibers.scenes.beads import BeadOptions, BeadProbes, choose_bead_centres, insert_beads
 from fenics_fibers.scenes.probes import LocalProbes, ProbeOptions
 from fenics_fibers.solver.continuation import Continuation, ContinuationOptions, SnapEvent
-from fenics_fibers.solver.newton import NewtonOptions, petsc_garbage_cleanup
 from fenics_fibers.solver.minimize import DescentOptions
+from fenics_fibers.solver.newton import NewtonOptions, petsc_garbage_cleanup
 from fenics_fibers.solver.state import gather_dof_vector, gather_state, scatter_dof_vector, scatter_state
 from fenics_fibers.solver.tangent import Tangent
 
