@@ -12,6 +12,7 @@ from __future__ import annotations
 import importlib.util
 import math
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -155,6 +156,74 @@ def test_a_fold_where_newton_is_slow_at_every_step_goes_to_the_fallback_after_sl
     # the old rule (no limit on slow cuts) halves down to min_step first
     steps_old, _ = _fold_run(10**6, monkeypatch)
     assert steps_old[0] == pytest.approx(ContinuationOptions().min_step)
+
+
+_REAL_NEWTON = Continuation._newton
+
+
+def _stalled_fallback_run(monkeypatch, rescue: float, offset: float):  # noqa: ANN202
+    """The frame, Newton made to fail ``slow`` three times (the third goes to the fallback);
+    the descent really converges, then its state is pushed off equilibrium by ``offset``
+    um on every free dof and reported as stalled (as LM stops when its energy test is at
+    round-off). Returns the continuation's snaps and log, and the scaled residual the
+    stalled descent handed over."""
+    import fenics_fibers.solver.continuation as C
+
+    problem, _ = H._frame_problem(4, SELF)
+    cont = Continuation(problem, NewtonOptions(**H.NEWTON),
+                        ContinuationOptions(initial_step=0.01, rescue=rescue, check_stability=False))
+    real_newton, real_descent = _REAL_NEWTON, energy_descent  # not the patches of an earlier call
+    calls, handed = [0], []
+
+    def newton(self, lam_from, lam_to, tight=False):  # noqa: ANN001, ANN202
+        if not tight and calls[0] < 3:
+            calls[0] += 1
+            self._last_reason, self._last_iterations = "slow", 8
+            return False
+        return real_newton(self, lam_from, lam_to, tight)
+
+    def stalled(prob, options, newton_options, tolerances=None):  # noqa: ANN001, ANN202
+        res = real_descent(prob, options, newton_options, tolerances=tolerances)
+        assert res.converged
+        free = np.ones(prob.x.getLocalSize(), dtype=bool)
+        free[prob.constrained] = False
+        prob.x.array_w[free] += offset
+        prob.from_vec(prob.x)
+        prob.residual(prob.x, prob.b)
+        fn, mn = prob.residual_norms(prob.b)
+        tf, tm = tolerances()
+        handed.append(max(fn / tf, mn / tm))
+        return replace(res, converged=False, reason="linear_solver")
+
+    monkeypatch.setattr(Continuation, "_newton", newton)
+    monkeypatch.setattr(C, "energy_descent", stalled)
+    try:
+        cont.advance_to(0.02)
+    finally:
+        cont.close()
+    assert problem.lam == pytest.approx(0.02)
+    return cont.snaps, cont.log, handed
+
+
+def test_a_descent_stalled_just_above_the_tolerance_is_finished_by_newton(monkeypatch):
+    snaps, log, handed = _stalled_fallback_run(monkeypatch, 1e4, 1e-9)
+    assert 1 < handed[0] < 1e4  # off equilibrium, but within the rescue factor
+    assert [s.lam_to for s in snaps] == [pytest.approx(0.0025)]  # the fallback's state was kept
+    checks = [r for r in log if r.method == "rescue check"]
+    assert len(checks) == 1 and checks[0].converged and checks[0].reason == "stable"
+    # off by default, or too far off: the stalled fallback fails and the step is cut
+    for rescue, offset in ((0.0, 1e-9), (1e4, 1e-3)):
+        snaps, log, handed = _stalled_fallback_run(monkeypatch, rescue, offset)
+        assert snaps == [] and not [r for r in log if r.method == "rescue check"]
+        if rescue:
+            assert handed[0] > 1e4
+    # Newton converges, but to a saddle (the inertia count made to say so): not kept
+    import fenics_fibers.solver.minimize as M
+
+    monkeypatch.setattr(M, "negative_eigenvalue_count", lambda problem, A=None: 2)
+    snaps, log, _ = _stalled_fallback_run(monkeypatch, 1e4, 1e-9)
+    checks = [r for r in log if r.method == "rescue check"]
+    assert snaps == [] and len(checks) == 1 and not checks[0].converged and "2 negative" in checks[0].reason
 
 
 def test_tangent_predictor_restarts_the_path_after_a_fallback(monkeypatch):

@@ -25,6 +25,7 @@ steps in between:
 from __future__ import annotations
 
 import json
+import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
@@ -81,6 +82,11 @@ class ContinuationOptions:
             relaxation converged every time but the following global Newton failed every
             time, so it only added cost (docs/solver.md).
         local_fraction: The local region may hold at most this fraction of the nodes.
+        rescue: A descent that stops unconverged with its residual within this factor of
+            Newton's tolerance (LM's energy test at round-off: 7 such stops in the study
+            runs, at 1e-12 to 3e-10 uN, each discarding a descent of up to 54 min) hands
+            its state to Newton; the state is kept if Newton converges and the tangent
+            there is positive definite (one more LDL^T). 0: off.
         check_stability: At every record point count the negative eigenvalues of the
             tangent (inertia of an LDL^T factorisation); at a saddle (Newton followed an
             unstable branch, e.g. a straight column past buckling) perturb and descend to a
@@ -103,12 +109,15 @@ class ContinuationOptions:
     check_stability: bool = True
     local_hops: int = 0
     local_fraction: float = 0.25
+    rescue: float = 0.0
 
     def __post_init__(self) -> None:
         if self.predictor not in ("secant", "tangent", "none"):
             raise InputError("predictor must be secant, tangent or none", field="predictor", value=self.predictor)
         if self.fallback not in ("descent", "none"):
             raise InputError("fallback must be descent or none", field="fallback", value=self.fallback)
+        if not (isinstance(self.rescue, (int, float)) and self.rescue >= 0):
+            raise InputError("rescue must be a factor >= 0 (0: off)", field="rescue", value=self.rescue)
 
 
 @dataclass
@@ -390,6 +399,29 @@ class Continuation:
         return replace(lm, iterations=res.iterations + lm.iterations, energy_start=res.energy_start,
                        energy_end=lm.energy_end + (res.energy_end - lm.energy_start)), f"descent + {hand}"
 
+    def _rescue(self, lam_from: float, lam_to: float) -> bool:
+        """Newton from the end of a descent that stopped just above the tolerance (see
+        ``ContinuationOptions.rescue``); True if it converged to a stable state."""
+        p = self.problem
+        if not self.options.rescue:
+            return False
+        fn, mn = p.residual_norms(p.b)
+        tf, tm = self.solver.tolerances()
+        if not max(fn / tf, mn / tm) <= self.options.rescue:
+            return False
+        if not self._newton(lam_from, lam_to):
+            return False
+        from fenics_fibers.solver.minimize import negative_eigenvalue_count
+
+        t0 = time.perf_counter()
+        neg = negative_eigenvalue_count(p)
+        self.counters["factorizations"] += 1
+        fn, mn = p.residual_norms(p.b)
+        self._record(StepRecord(self.counters["steps"], lam_from, lam_to, "rescue check", neg == 0, 0,
+                                "stable" if neg == 0 else f"{neg} negative eigenvalues", fn, mn,
+                                time.perf_counter() - t0, 1))
+        return neg == 0
+
     def _rebased(self, res) -> None:  # noqa: ANN001
         """Forget the predictors after a descent that moved the rotation base (their
         rotation parts refer to the old base)."""
@@ -411,7 +443,7 @@ class Continuation:
         self._predict(lam_to - lam_from)
         self.counters["fallbacks"] += 1
         res, snap_method = self._descend(lam_from, lam_to, "descent")
-        if not res.converged:
+        if not res.converged and not self._rescue(lam_from, lam_to):
             return False
         ok = self._newton(lam_from, lam_to, tight=True)
         if ok:
