@@ -90,7 +90,7 @@ _SOLVER_KEYS = {
     "rtol": float, "atol": float, "max_iterations": int, "line_search": str, "max_rotation_step": float,
     "max_displacement_step": float, "lag_jacobian": int, "linear_solver": str,
     "initial_step": float, "min_step": float, "max_step": float, "fallback": str, "predictor": str,
-    "check_stability": bool, **{k: t for k, (_, t) in DESCENT_KEYS.items()},
+    "check_stability": bool, "rescue": float, **{k: t for k, (_, t) in DESCENT_KEYS.items()},
 }
 
 

@@ -90,7 +90,7 @@ _STUDY_KEYS = {"preset": str, "z": list, "diameter": list, "seeds": list, "probe
 _NETWORK_KEYS = {"cells": int, "cell_size": float, "jitter": float, "min_fiber_length": float,
                  "elements_per_fiber": int}
 _SOLVER_KEYS = {"rtol": float, "max_rotation_step": float, "initial_step": float, "min_step": float,
-                "predictor": str, **{k: t for k, (_, t) in DESCENT_KEYS.items()}}
+                "predictor": str, "rescue": float, **{k: t for k, (_, t) in DESCENT_KEYS.items()}}
 
 
 def parse_study(data: dict[str, Any], source: object = None) -> Study:
@@ -102,6 +102,7 @@ def parse_study(data: dict[str, Any], source: object = None) -> Study:
     net = ck.table(data.get("network", {}), "network", _NETWORK_KEYS)
     sol = ck.table(data.get("solver", {}), "solver", _SOLVER_KEYS)
     descent_from_table(sol, file)  # checked now, not hours into a run
+    _solver_options(sol, file)
     study = Study(**st, network=net, solver=sol, source=file)
     for name in ("z", "diameter"):
         vals = getattr(study, name)
@@ -135,6 +136,21 @@ def load_study(path: str | os.PathLike) -> Study:
     return parse_study(read_toml(path), path)
 
 
+def _solver_options(solver: dict[str, Any], file: object = None):  # noqa: ANN202
+    """Newton and continuation options from a ``[solver]`` table; a bad value is a
+    SceneError naming the key."""
+    from fenics_fibers.errors import InputError
+    from fenics_fibers.solver.continuation import ContinuationOptions
+    from fenics_fibers.solver.newton import NewtonOptions
+
+    try:
+        newton = NewtonOptions(**{k: v for k, v in solver.items() if k in NewtonOptions.__dataclass_fields__})
+        cont = ContinuationOptions(**{k: v for k, v in solver.items() if k in ContinuationOptions.__dataclass_fields__})
+    except InputError as exc:
+        raise SceneError(exc.message, file=file, field=f"solver.{exc.field}", value=exc.value) from None
+    return newton, cont
+
+
 def _run_one(study: Study, run: StudyRun, out: Path, log) -> dict:  # noqa: ANN001
     """Generate (or reuse) the network and stretch it; returns a status dict."""
     import json
@@ -144,8 +160,6 @@ def _run_one(study: Study, run: StudyRun, out: Path, log) -> dict:  # noqa: ANN0
     from fenics_fibers.network import LatticeParameters, generate_network, preset
     from fenics_fibers.scenes.probes import ProbeOptions
     from fenics_fibers.scenes.tensile import TensileOptions, TensileTest
-    from fenics_fibers.solver.continuation import ContinuationOptions
-    from fenics_fibers.solver.newton import NewtonOptions
 
     folder = out / "runs" / run.name
     meta_path = folder / "meta.json"
@@ -163,9 +177,7 @@ def _run_one(study: Study, run: StudyRun, out: Path, log) -> dict:  # noqa: ANN0
         net = generate_network(LatticeParameters(z=run.z, seed=run.seed, **params))
         (out / "networks").mkdir(parents=True, exist_ok=True)
         write_msh(net, netfile)
-    newton = NewtonOptions(**{k: v for k, v in study.solver.items() if k in NewtonOptions.__dataclass_fields__})
-    cont = ContinuationOptions(**{k: v for k, v in study.solver.items()
-                                  if k in ContinuationOptions.__dataclass_fields__})
+    newton, cont = _solver_options(study.solver)
     opts = TensileOptions(max_strain=study.max_strain, record_every=study.record_every, model=study.model,
                           element=study.element, radius=run.diameter / 2,
                           probes=ProbeOptions(count=run.probes, methods=tuple(study.probe_method)),
