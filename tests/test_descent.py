@@ -102,6 +102,17 @@ def test_quasi_newton_descent_lands_on_the_inverted_frame_of_the_arc_length_meth
     assert negative_eigenvalue_count(problem) == 0
 
 
+def _patched_run(monkeypatch, cont, problem, patches: dict, target: float = 0.02) -> None:  # noqa: ANN001
+    """Advance ``cont`` to ``target`` with ``{(owner, name): replacement}`` patched in."""
+    for (owner, name), value in patches.items():
+        monkeypatch.setattr(owner, name, value)
+    try:
+        cont.advance_to(target)
+    finally:
+        cont.close()
+    assert problem.lam == pytest.approx(target)
+
+
 def _fold_run(slow_cuts: int, monkeypatch, predictor: str = "tangent"  # noqa: ANN001
               ) -> tuple[list[float], list[float]]:
     """A continuation whose Newton is ``slow`` at every step size below the load 0.005 (a
@@ -137,13 +148,7 @@ def _fold_run(slow_cuts: int, monkeypatch, predictor: str = "tangent"  # noqa: A
         ends.append(lam_to)
         return real(self, lam_from, lam_to, True)
 
-    monkeypatch.setattr(Continuation, "_newton", newton)
-    monkeypatch.setattr(Continuation, "_fallback", fallback)
-    try:
-        cont.advance_to(0.02)
-    finally:
-        cont.close()
-    assert problem.lam == pytest.approx(0.02)
+    _patched_run(monkeypatch, cont, problem, {(Continuation, "_newton"): newton, (Continuation, "_fallback"): fallback})
     assert steps and entry
     return steps, entry
 
@@ -195,13 +200,7 @@ def _stalled_fallback_run(monkeypatch, rescue: float, offset: float):  # noqa: A
         handed.append(max(fn / tf, mn / tm))
         return replace(res, converged=False, reason="linear_solver")
 
-    monkeypatch.setattr(Continuation, "_newton", newton)
-    monkeypatch.setattr(C, "energy_descent", stalled)
-    try:
-        cont.advance_to(0.02)
-    finally:
-        cont.close()
-    assert problem.lam == pytest.approx(0.02)
+    _patched_run(monkeypatch, cont, problem, {(Continuation, "_newton"): newton, (C, "energy_descent"): stalled})
     return cont.snaps, cont.log, handed
 
 
