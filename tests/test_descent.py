@@ -210,7 +210,7 @@ def test_a_descent_stalled_just_above_the_tolerance_is_finished_by_newton(monkey
     assert [s.lam_to for s in snaps] == [pytest.approx(0.0025)]  # the fallback's state was kept
     checks = [r for r in log if r.method == "rescue check"]
     assert len(checks) == 1 and checks[0].converged and checks[0].reason == "stable"
-    # off by default, or too far off: the stalled fallback fails and the step is cut
+    # off, or too far off: the stalled fallback fails and the step is cut
     for rescue, offset in ((0.0, 1e-9), (1e4, 1e-3)):
         snaps, log, handed = _stalled_fallback_run(monkeypatch, rescue, offset)
         assert snaps == [] and not [r for r in log if r.method == "rescue check"]

@@ -86,7 +86,10 @@ class ContinuationOptions:
             Newton's tolerance (LM's energy test at round-off: 7 such stops in the study
             runs, at 1e-12 to 3e-10 uN, each discarding a descent of up to 54 min) hands
             its state to Newton; the state is kept if Newton converges and the tangent
-            there is positive definite (one more LDL^T). 0: off.
+            there is positive definite (one more LDL^T). Measured on the z 5.0, D 100 nm
+            study network at 41.5 -> 42.5 %: Newton converged in 2 iterations from LM's
+            stop at 3e-10 uN, where the run without it had discarded 3,296 s of descent
+            (docs/solver.md). 0: off.
         check_stability: At every record point count the negative eigenvalues of the
             tangent (inertia of an LDL^T factorisation); at a saddle (Newton followed an
             unstable branch, e.g. a straight column past buckling) perturb and descend to a
@@ -109,7 +112,7 @@ class ContinuationOptions:
     check_stability: bool = True
     local_hops: int = 0
     local_fraction: float = 0.25
-    rescue: float = 0.0
+    rescue: float = 1e4
 
     def __post_init__(self) -> None:
         if self.predictor not in ("secant", "tangent", "none"):
