@@ -119,7 +119,7 @@ class ContinuationOptions:
             raise InputError("predictor must be secant, tangent or none", field="predictor", value=self.predictor)
         if self.fallback not in ("descent", "none"):
             raise InputError("fallback must be descent or none", field="fallback", value=self.fallback)
-        if not (isinstance(self.rescue, (int, float)) and self.rescue >= 0):
+        if isinstance(self.rescue, bool) or not (isinstance(self.rescue, (int, float)) and self.rescue >= 0):
             raise InputError("rescue must be a factor >= 0 (0: off)", field="rescue", value=self.rescue)
 
 
