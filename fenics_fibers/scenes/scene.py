@@ -24,7 +24,7 @@ from fenics_fibers.errors import FibersError, SceneError
 from fenics_fibers.network.model import Network
 from fenics_fibers.problem import COMPONENTS, Constraint, NodalLoad
 from fenics_fibers.scenes.expressions import compile_expression
-from fenics_fibers.scenes.schema import DESCENT_KEYS, Checker, descent_from_table, read_toml
+from fenics_fibers.scenes.schema import DESCENT_KEYS, Checker, read_toml, solver_from_table
 
 __all__ = ["Scene", "SupportSpec", "LoadSpec", "load_scene", "parse_scene", "run_scene", "save_failure"]
 
@@ -187,7 +187,7 @@ def parse_scene(data: dict[str, Any], source: str | os.PathLike | None = None) -
             raise SceneError("load steps must increase from 0", file=file, field="steps.values", value=v)
         prev = v
     solver = ck.table(data.get("solver", {}), "solver", _SOLVER_KEYS)
-    descent_from_table(solver, file)  # checked now, not at the first snap
+    solver_from_table(solver, file)  # checked now, not at the first snap
     out = ck.table(data.get("output", {}), "output", {"fields": bool, "groups": list})
     mesh_path = Path(mesh["file"])
     if not mesh_path.is_absolute():
@@ -257,8 +257,7 @@ def run_scene(scene: Scene, out_dir: str | os.PathLike, comm: Any = None) -> lis
     from fenics_fibers.physics.beam import BeamSystem, Discretisation
     from fenics_fibers.physics.material import Material
     from fenics_fibers.problem import StaticProblem
-    from fenics_fibers.solver.continuation import Continuation, ContinuationOptions
-    from fenics_fibers.solver.newton import NewtonOptions
+    from fenics_fibers.solver.continuation import Continuation
 
     comm = comm or MPI.COMM_WORLD
     net = read_network(scene.mesh, radius=scene.radius)
@@ -279,13 +278,9 @@ def run_scene(scene: Scene, out_dir: str | os.PathLike, comm: Any = None) -> lis
     loads = [NodalLoad(ld.group, force=lambda t, f=ld.force: [c(t) for c in f],
                        moment=lambda t, m=ld.moment: [c(t) for c in m]) for ld in scene.loads]
     problem = StaticProblem(system, constraints, loads)
-    nkeys = {k for k in scene.solver if k in NewtonOptions.__dataclass_fields__}
-    newton = NewtonOptions(**{k: scene.solver[k] for k in nkeys})
-    cont_opts = ContinuationOptions(**{k: v for k, v in scene.solver.items()
-                                       if k not in nkeys and k not in DESCENT_KEYS})
+    newton, cont_opts, descent = solver_from_table(scene.solver, scene.source)
     out = ResultFolder(out_dir, comm)
-    cont = Continuation(problem, newton, cont_opts, descent=descent_from_table(scene.solver, scene.source),
-                        log_file=out.file("steps.jsonl"))
+    cont = Continuation(problem, newton, cont_opts, descent=descent, log_file=out.file("steps.jsonl"))
     if out.root and out.file("steps.jsonl").exists():
         out.file("steps.jsonl").unlink()
     node_rows: list[dict] = []

@@ -15,7 +15,7 @@ import numpy as np
 
 from fenics_fibers.errors import SceneError
 
-__all__ = ["DESCENT_KEYS", "Checker", "descent_from_table", "read_toml"]
+__all__ = ["DESCENT_KEYS", "Checker", "read_toml", "solver_from_table"]
 
 
 def read_toml(path: str | os.PathLike) -> dict[str, Any]:
@@ -88,8 +88,11 @@ DESCENT_KEYS = {"descent": ("method", str), "descent_iterations": ("max_iteratio
                 "handover": ("handover", str), "handover_iterations": ("handover_iterations", int)}
 
 
-def descent_from_table(solver: dict[str, Any], file: object = None, where: str = "solver"):  # noqa: ANN201
-    """The descent options set by a ``[solver]`` table (other keys are ignored).
+def solver_from_table(solver: dict[str, Any], file: object = None, where: str = "solver"):  # noqa: ANN201
+    """The Newton, continuation and descent options set by a ``[solver]`` table.
+
+    Keys are routed by name: fields of NewtonOptions, fields of ContinuationOptions, and
+    the descent keys of :data:`DESCENT_KEYS`.
 
     Args:
         solver: The parsed table (types already checked).
@@ -97,17 +100,23 @@ def descent_from_table(solver: dict[str, Any], file: object = None, where: str =
         where: The table's name in the messages.
 
     Returns:
-        A :class:`~fenics_fibers.solver.minimize.DescentOptions`.
+        ``(NewtonOptions, ContinuationOptions, DescentOptions)``.
 
     Raises:
-        SceneError: An unknown method or a non-positive iteration count, naming the key.
+        SceneError: A bad value (an unknown method, a non-positive count...), naming the key.
     """
     from fenics_fibers.errors import InputError
+    from fenics_fibers.solver.continuation import ContinuationOptions
     from fenics_fibers.solver.minimize import DescentOptions
+    from fenics_fibers.solver.newton import NewtonOptions
 
-    fields = {DESCENT_KEYS[k][0]: v for k, v in solver.items() if k in DESCENT_KEYS}
+    def pick(cls: type) -> dict[str, Any]:
+        return {k: v for k, v in solver.items() if k in cls.__dataclass_fields__ and k not in DESCENT_KEYS}
+
     try:
-        return DescentOptions(**fields)
+        newton, cont = NewtonOptions(**pick(NewtonOptions)), ContinuationOptions(**pick(ContinuationOptions))
+        descent = DescentOptions(**{DESCENT_KEYS[k][0]: v for k, v in solver.items() if k in DESCENT_KEYS})
     except InputError as exc:
         key = next((k for k, (f, _) in DESCENT_KEYS.items() if f == exc.field or k == exc.field), exc.field)
         raise SceneError(exc.message, file=file, field=f"{where}.{key}", value=exc.value) from None
+    return newton, cont, descent

@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from fenics_fibers.errors import SceneError
-from fenics_fibers.scenes.schema import DESCENT_KEYS, Checker, descent_from_table, read_toml
+from fenics_fibers.scenes.schema import DESCENT_KEYS, Checker, read_toml, solver_from_table
 
 __all__ = ["StudyRun", "Study", "load_study", "parse_study", "run_study"]
 
@@ -101,8 +101,7 @@ def parse_study(data: dict[str, Any], source: object = None) -> Study:
     st = ck.table(data.get("study", {}), "study", _STUDY_KEYS)
     net = ck.table(data.get("network", {}), "network", _NETWORK_KEYS)
     sol = ck.table(data.get("solver", {}), "solver", _SOLVER_KEYS)
-    descent_from_table(sol, file)  # checked now, not hours into a run
-    _solver_options(sol, file)
+    solver_from_table(sol, file)  # checked now, not hours into a run
     study = Study(**st, network=net, solver=sol, source=file)
     for name in ("z", "diameter"):
         vals = getattr(study, name)
@@ -136,21 +135,6 @@ def load_study(path: str | os.PathLike) -> Study:
     return parse_study(read_toml(path), path)
 
 
-def _solver_options(solver: dict[str, Any], file: object = None):  # noqa: ANN202
-    """Newton and continuation options from a ``[solver]`` table; a bad value is a
-    SceneError naming the key."""
-    from fenics_fibers.errors import InputError
-    from fenics_fibers.solver.continuation import ContinuationOptions
-    from fenics_fibers.solver.newton import NewtonOptions
-
-    try:
-        newton = NewtonOptions(**{k: v for k, v in solver.items() if k in NewtonOptions.__dataclass_fields__})
-        cont = ContinuationOptions(**{k: v for k, v in solver.items() if k in ContinuationOptions.__dataclass_fields__})
-    except InputError as exc:
-        raise SceneError(exc.message, file=file, field=f"solver.{exc.field}", value=exc.value) from None
-    return newton, cont
-
-
 def _run_one(study: Study, run: StudyRun, out: Path, log) -> dict:  # noqa: ANN001
     """Generate (or reuse) the network and stretch it; returns a status dict."""
     import json
@@ -177,12 +161,11 @@ def _run_one(study: Study, run: StudyRun, out: Path, log) -> dict:  # noqa: ANN0
         net = generate_network(LatticeParameters(z=run.z, seed=run.seed, **params))
         (out / "networks").mkdir(parents=True, exist_ok=True)
         write_msh(net, netfile)
-    newton, cont = _solver_options(study.solver)
+    newton, cont, descent = solver_from_table(study.solver, study.source)
     opts = TensileOptions(max_strain=study.max_strain, record_every=study.record_every, model=study.model,
                           element=study.element, radius=run.diameter / 2,
                           probes=ProbeOptions(count=run.probes, methods=tuple(study.probe_method)),
-                          fields=study.fields, newton=newton, continuation=cont,
-                          descent=descent_from_table(study.solver, study.source))
+                          fields=study.fields, newton=newton, continuation=cont, descent=descent)
     resume = (folder / "checkpoint.npz").exists()
     t0 = time.perf_counter()
     test = TensileTest(net, opts, comm=MPI.COMM_SELF, source=str(netfile))
