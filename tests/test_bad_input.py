@@ -130,6 +130,14 @@ def test_solve_scene_with_unknown_descent(tmp_path, net_file):
     check_one_line(cli("solve", scene, "--out", tmp_path / "out"), str(scene), "solver.descent", "unknown descent")
 
 
+def test_solve_scene_with_bad_predictor_is_refused_at_parse(tmp_path, net_file):
+    path, _ = net_file
+    scene = tmp_path / "s.toml"
+    scene.write_text(f'[mesh]\nfile = "{path}"\n[steps]\nvalues = [1.0]\n[solver]\npredictor = "quadratic"\n')
+    check_one_line(cli("solve", scene, "--out", tmp_path / "out"), str(scene), "solver.predictor")
+    assert not (tmp_path / "out").exists()  # nothing was solved
+
+
 def test_stretch_with_zero_descent_iterations(tmp_path, net_file):
     path, _ = net_file
     res = cli("stretch", path, "--descent-iterations", "0", "--out", tmp_path / "o", "--no-progress")
