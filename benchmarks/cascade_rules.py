@@ -17,7 +17,8 @@ with each solver variant:
 ``secant predictor`` after a fallback, extrapolate the last smooth step (the default
                    before 2026-12-17) instead of the tangent rate at the new state;
 ``lm``             Levenberg-Marquardt descent alone;
-``inertia N -> lm`` the inertia stage cut at N iterations, LM (up to 400) from there.
+``inertia N -> lm`` the inertia stage cut at N iterations, LM (up to 400) from there;
+``shift memory``   the inertia ladder with a memory (``DescentOptions.shift_memory``).
 
 The records at the end of the interval are equilibria and stable for every variant, but
 a cascade is path dependent (a different sequence of descents can end in a different
@@ -74,6 +75,7 @@ VARIANTS = {
     "qn": ({}, DescentOptions(method="qn")),
     "secant predictor": ({"predictor": "secant"}, DescentOptions()),
     "shift0 1e-3": ({}, DescentOptions(shift0=1e-3)),
+    "shift memory": ({}, DescentOptions(shift_memory=True)),
     "lm": ({}, DescentOptions(method="lm")),
     "inertia 150 -> lm": ({}, DescentOptions(max_iterations=150, handover_iterations=400)),
     "inertia 60 -> lm": ({}, DescentOptions(max_iterations=60, handover_iterations=400)),

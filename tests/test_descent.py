@@ -300,6 +300,45 @@ def test_handover_has_its_own_iteration_limit():
     assert tip == pytest.approx(H.postbuckling_angle(2.0), rel=2e-3)
 
 
+
+def test_shift_memory_holds_a_refused_shift_and_climbs_from_the_recent_ones(monkeypatch):
+    """``shift_memory``: after an iteration whose lowered shift was refused the next one
+    starts at the shift that worked, and every climb starts at a tenth of the largest shift
+    of the last ``SHIFT_MEMORY`` iterations (never below ``shift0``); the column still ends
+    on its buckled branch, certified stable."""
+    import fenics_fibers.solver.minimize as m
+
+    calls = []  # (first shift tried, start of a climb from K, shift taken, factorisations)
+    orig = m._shifted_factorization
+
+    def traced(A, B, D, mu, mu0, prefix, comm, ksp=None):  # noqa: ANN001, ANN202
+        out = orig(A, B, D, mu, mu0, prefix, comm, ksp)
+        calls.append((mu, mu0, out[1], out[3]))
+        return out
+
+    monkeypatch.setattr(m, "_shifted_factorization", traced)
+    o = DescentOptions(shift_memory=True)
+    cont, problem, net = _column_past_buckling(o)
+    try:
+        cont.advance_to(2.0)
+    finally:
+        cont.close()
+    stages = [s for s in cont.log if s.method.startswith("stability")]
+    assert [s.reason for s in stages] == ["converged"]
+    assert len(calls) == stages[0].iterations  # one ladder per iteration of the one descent
+    held = 0
+    for i in range(1, len(calls)):
+        recent = [c[2] for c in calls[max(0, i - m.SHIFT_MEMORY):i]]
+        assert calls[i][1] == max(o.shift0, max(recent) / 10.0)
+        first, _, taken, fact = calls[i - 1]
+        if fact > 1 and first > m.INERTIA_TOLERANCE:  # the lower shift was refused
+            assert calls[i][0] == taken
+            held += 1
+    assert held >= 1 and any(c[1] > o.shift0 for c in calls)  # both rules were exercised
+    assert negative_eigenvalue_count(problem) == 0
+    tip = float(np.linalg.norm(problem.system.total_rotation(net.groups["tip"])[0]))
+    assert tip == pytest.approx(H.postbuckling_angle(2.0), rel=2e-3)
+
 @pytest.mark.mpi(min_size=2)
 @pytest.mark.parametrize("method", ["qn", "inertia"])
 def test_descent_two_ranks_equal_one_rank(method):

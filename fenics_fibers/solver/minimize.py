@@ -58,6 +58,12 @@ class DescentOptions:
             (relative to D). Small, so that a slightly indefinite tangent (after a
             rotation rebase, on a creeping floppy chain) is not damped by 1e-3 of its
             diagonal in every soft direction (measured in docs/solver.md).
+        shift_memory: ``inertia``: give the shift ladder a memory. After an iteration whose
+            lowered shift was refused (K + mu/10 D indefinite), the next one starts at the
+            shift that worked instead of trying the lower one again; when K turns
+            indefinite again, the climb starts at a tenth of the largest shift of the last
+            ``SHIFT_MEMORY`` iterations instead of at ``shift0``. Fewer factorisations per
+            iteration, somewhat more damped steps (measured in docs/solver.md).
         max_rotation_step: Largest nodal rotation change per step (rad).
         check_minimum: Check the inertia of K at the end (one LDL^T factorisation).
         perturbations: How many times to perturb off a saddle.
@@ -84,6 +90,7 @@ class DescentOptions:
     max_iterations: int = 400
     mu0: float = 1e-3
     shift0: float = 1e-6
+    shift_memory: bool = False
     max_rotation_step: float | None = 0.5
     check_minimum: bool = True
     perturbations: int = 3
@@ -161,6 +168,8 @@ _DEBUG = False
 #: together lower the energy by less than ``STAGNATION_DROP`` of its magnitude.
 STAGNATION_WINDOW = 10
 STAGNATION_DROP = 1e-9
+#: Iterations over which ``DescentOptions.shift_memory`` remembers the largest shift.
+SHIFT_MEMORY = 10
 
 
 def _dot(a: PETSc.Vec, b: PETSc.Vec) -> float:
@@ -483,6 +492,7 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
     history = [scaled]
     energies = [energy]
     perturbed = 0
+    refused, recent = False, []  # the ladder's memory (o.shift_memory)
     ksp = None  # one KSP for the whole descent: MUMPS's analysis is done once
     while it < o.max_iterations:
         it += 1
@@ -491,8 +501,16 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
         mu = INERTIA_TOLERANCE if mu_last <= INERTIA_TOLERANCE else mu_last / 10.0
         if mu < o.shift0 * 1e-3:
             mu = INERTIA_TOLERANCE
-        ksp, mu, neg_k, f = _shifted_factorization(A, B, D, mu, o.shift0, prefix, comm, ksp)
+        climb_from = o.shift0
+        if o.shift_memory:
+            if refused:
+                mu = mu_last  # the lower shift was refused last time: keep the one that worked
+            climb_from = max(o.shift0, max(recent, default=0.0) / 10.0)
+        mu_try = mu
+        ksp, mu, neg_k, f = _shifted_factorization(A, B, D, mu, climb_from, prefix, comm, ksp)
         fact += f
+        refused = f > 1 and mu_try > INERTIA_TOLERANCE
+        recent = (recent + [mu])[-SHIFT_MEMORY:]
         if neg_k >= 0:
             neg = neg_k  # inertia of K (up to round-off)
         if ksp is None:
