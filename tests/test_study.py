@@ -30,6 +30,7 @@ from fenics_fibers.scenes.study import Study, parse_study, run_study
     ({"solver": {"rescue": -1.0}}, "solver.rescue"),
     ({"solver": {"predictor": "quadratic"}}, "solver.predictor"),
     ({"solver": {"handover_iterations": -3}}, "solver.handover_iterations"),
+    ({"solver": {"shift_memory": 1}}, "solver.shift_memory"),
     ({"network": {"cells": 2.5}}, "network.cells"),
     ({"solver": {"rtoll": 1e-9}}, "solver.rtoll"),
     ({"studies": {}}, "studies"),
@@ -48,10 +49,11 @@ def test_checkpoint_interval_is_read():
 def test_descent_keys_reach_the_runs(tmp_path):
     study = parse_study({"study": {"preset": "tiny", "z": [3.7], "diameter": [0.2], "seeds": [1], "probes": [2],
                                    "max_strain": 0.05, "record_every": 0.05, "fields": False},
-                         "solver": {"descent": "lm", "descent_iterations": 123}})
+                         "solver": {"descent": "lm", "descent_iterations": 123, "shift_memory": True}})
     assert [s["status"] for s in run_study(study, tmp_path, quiet=True)] == ["complete"]
     meta = json.loads((tmp_path / "runs" / "z3.7_d0.2_s1" / "meta.json").read_text())
     assert meta["options"]["descent"]["method"] == "lm" and meta["options"]["descent"]["max_iterations"] == 123
+    assert meta["options"]["descent"]["shift_memory"] is True
 
 
 def test_grid_order_and_names():

@@ -85,7 +85,8 @@ class Checker:
 #: Keys of a ``[solver]`` table that set the energy-descent fallback, and the
 #: :class:`~fenics_fibers.solver.minimize.DescentOptions` field each one sets.
 DESCENT_KEYS = {"descent": ("method", str), "descent_iterations": ("max_iterations", int),
-                "handover": ("handover", str), "handover_iterations": ("handover_iterations", int)}
+                "handover": ("handover", str), "handover_iterations": ("handover_iterations", int),
+                "shift_memory": ("shift_memory", bool)}
 
 
 def solver_from_table(solver: dict[str, Any], file: object = None, where: str = "solver"):  # noqa: ANN201

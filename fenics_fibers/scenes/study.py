@@ -23,6 +23,7 @@ Example (the seed's grid, see ``benchmarks/study_paper.toml``)::
     descent = "inertia"           # inertia (default), lm or qn (docs/solver.md)
     descent_iterations = 400      # limit of an inertia (then: LM hand-over) or lm descent
     handover_iterations = 400     # of the LM hand-over
+    shift_memory = false          # inertia shift ladder with a memory (opt-in; docs/solver.md)
 """
 
 from __future__ import annotations

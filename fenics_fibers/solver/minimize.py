@@ -118,6 +118,8 @@ class DescentOptions:
                 continue
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise InputError("expected a positive integer", field=name, value=v)
+        if not isinstance(self.shift_memory, bool):
+            raise InputError("expected true or false", field="shift_memory", value=self.shift_memory)
 
 
 #: Methods of :func:`energy_descent`, and those an ``inertia`` descent can hand over to.
