@@ -62,8 +62,8 @@ class DescentOptions:
             lowered shift was refused (K + mu/10 D indefinite), the next one starts at the
             shift that worked instead of trying the lower one again; when K turns
             indefinite again, the climb starts at a tenth of the largest shift of the last
-            ``SHIFT_MEMORY`` iterations instead of at ``shift0``. Fewer factorisations per
-            iteration, somewhat more damped steps (measured in docs/solver.md).
+            ``SHIFT_MEMORY`` iterations instead of at ``shift0``. Measured (docs/solver.md):
+            10-28 % fewer factorisations on cascades of snaps, none on a buckled column.
         max_rotation_step: Largest nodal rotation change per step (rad).
         check_minimum: Check the inertia of K at the end (one LDL^T factorisation).
         perturbations: How many times to perturb off a saddle.
