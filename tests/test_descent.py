@@ -300,7 +300,6 @@ def test_handover_has_its_own_iteration_limit():
     assert tip == pytest.approx(H.postbuckling_angle(2.0), rel=2e-3)
 
 
-
 def test_shift_memory_holds_a_refused_shift_and_climbs_from_the_recent_ones(monkeypatch):
     """``shift_memory``: after an iteration whose lowered shift was refused the next one
     starts at the shift that worked, and every climb starts at a tenth of the largest shift
@@ -338,6 +337,7 @@ def test_shift_memory_holds_a_refused_shift_and_climbs_from_the_recent_ones(monk
     assert negative_eigenvalue_count(problem) == 0
     tip = float(np.linalg.norm(problem.system.total_rotation(net.groups["tip"])[0]))
     assert tip == pytest.approx(H.postbuckling_angle(2.0), rel=2e-3)
+
 
 @pytest.mark.mpi(min_size=2)
 @pytest.mark.parametrize("method", ["qn", "inertia"])

@@ -27,6 +27,7 @@ the state is perturbed deterministically and the descent continues.
 from __future__ import annotations
 
 import time
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -494,7 +495,7 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
     history = [scaled]
     energies = [energy]
     perturbed = 0
-    refused, recent = False, []  # the ladder's memory (o.shift_memory)
+    refused, recent = False, deque(maxlen=SHIFT_MEMORY)  # the ladder's memory (o.shift_memory)
     ksp = None  # one KSP for the whole descent: MUMPS's analysis is done once
     while it < o.max_iterations:
         it += 1
@@ -512,7 +513,7 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
         ksp, mu, neg_k, f = _shifted_factorization(A, B, D, mu, climb_from, prefix, comm, ksp)
         fact += f
         refused = f > 1 and mu_try > INERTIA_TOLERANCE
-        recent = (recent + [mu])[-SHIFT_MEMORY:]
+        recent.append(mu)
         if neg_k >= 0:
             neg = neg_k  # inertia of K (up to round-off)
         if ksp is None:
