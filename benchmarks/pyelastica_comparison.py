@@ -31,9 +31,13 @@ that run (build + solve, median of ``--repeats`` runs; JIT compilation before ti
 to reach the target. PyElastica is first swept with a tight stopping tolerance (to know the error of
 the static state of each n), then the selected n is re-run with ``tol`` = 0.02 x target and timed.
 
-Writes ``benchmarks/results/pyelastica.csv`` and ``pyelastica.md``. Run (about an hour on 2 cores):
+Writes ``benchmarks/results/pyelastica.csv`` and ``pyelastica.md``. Run:
 ``.venv/bin/python benchmarks/pyelastica_comparison.py`` (``--quick``: 1e-2 only, L/r = 100).
-``--save-raw FILE`` keeps the raw results; ``--render FILE`` rewrites the outputs from them.
+A PyElastica run's time grows ~n^2 (steps ~n, cost per step ~n): the standard clamp's sweep to
+n = 512 takes about an hour, to 2048 (the end of the sequence) a day; ``--max-elements`` caps it.
+``--cache FILE`` appends every PyElastica run to FILE as it finishes and reads FILE on a restart,
+so an interrupted run resumes. ``--save-raw FILE`` keeps the raw results; ``--render FILE``
+rewrites the outputs from them.
 """
 
 from __future__ import annotations
@@ -220,6 +224,37 @@ def _timed(fn, repeats: int):  # noqa: ANN001, ANN202
     return out, (times, cpu)
 
 
+#: PyElastica runs already done (``--cache FILE``, one JSON line per run): an interrupted run
+#: resumes from them instead of re-running hours of explicit time stepping
+_CACHE: dict[str, dict] = {}
+_CACHE_FILE: list[Path] = []
+
+
+def _load_cache(path: Path) -> None:
+    """Read the runs of an earlier, interrupted invocation; later runs are appended to ``path``."""
+    _CACHE_FILE[:] = [path]
+    if path.exists():
+        for line in path.read_text().splitlines():
+            if line.strip():
+                entry = json.loads(line)
+                _CACHE[entry["key"]] = entry
+
+
+def _pe_timed(repeats: int, n: int, r: float, variant: str = "standard", **kw):  # noqa: ANN003, ANN202
+    """:func:`_timed` of :func:`pe_solve` through the cache (same arguments, same repeats: same run)."""
+    key = json.dumps({"n": n, "r": r, "variant": variant, "repeats": repeats, **kw}, sort_keys=True)
+    if key in _CACHE:
+        entry = _CACHE[key]
+        return entry["out"], (entry["wall"], entry["cpu"])
+    out, (wall, cpu) = _timed(lambda: pe_solve(n, r, variant, **kw), repeats)
+    out = {k: (v.item() if hasattr(v, "item") else v) for k, v in out.items()}
+    _CACHE[key] = entry = {"key": key, "out": out, "wall": wall, "cpu": cpu}
+    if _CACHE_FILE:
+        with _CACHE_FILE[0].open("a") as f:
+            f.write(json.dumps(entry) + "\n")
+    return out, (wall, cpu)
+
+
 def _row(**kw) -> dict:  # noqa: ANN003
     kw["times"], kw["cpu_times"] = kw["times"]
     kw["time"] = float(statistics.median(kw["times"]))
@@ -245,11 +280,11 @@ def _fe_rows(r: float, Lr: int, targets, repeats: int, log) -> list[dict]:  # no
     return rows
 
 
-def _pe_sweep(r: float, Lr: int, variant: str, stop_below: float, log) -> list[dict]:  # noqa: ANN001
+def _pe_sweep(r: float, Lr: int, variant: str, stop_below: float, seq, log) -> list[dict]:  # noqa: ANN001
     ref = reference(r, "PyElastica")
     rows = []
-    for n in PE_SEQ:
-        out, times = _timed(lambda n=n: pe_solve(n, r, variant, tol=SWEEP_TOL), 1)
+    for n in seq:
+        out, times = _pe_timed(1, n, r, variant, tol=SWEEP_TOL)
         err = abs(out["w"] - ref) / ref
         rows.append(_row(code="PyElastica", variant=variant, Lr=Lr, stage="sweep", elements=n, w=out["w"],
                          err_model=err, err_table=abs(out["w"] - TABLE_W) / TABLE_W, times=times,
@@ -263,7 +298,7 @@ def _pe_sweep(r: float, Lr: int, variant: str, stop_below: float, log) -> list[d
 
 
 def _pe_matched(r: float, Lr: int, variant: str, target: float, sweep: list[dict], dt_factors, repeats: int,
-                log) -> list[dict]:  # noqa: ANN001
+                seq, log) -> list[dict]:  # noqa: ANN001
     """Time the coarsest n whose static state meets ``target`` (next n if the timed run misses it)."""
     ref = reference(r, "PyElastica")
     ok = [s["elements"] for s in sweep if s["converged"] and s["err_model"] < target]
@@ -273,11 +308,11 @@ def _pe_matched(r: float, Lr: int, variant: str, target: float, sweep: list[dict
     tol = TIMED_TOL_FRACTION * target
     rows = []
     for dtf in dt_factors:
-        for n in PE_SEQ[PE_SEQ.index(ok[0]):]:
+        for n in seq[seq.index(ok[0]):]:
             if dtf != dt_factors[0] and min(dtf * LENGTH / n, 1 / _pe_constants(r)["w_sr"]) == \
                     min(dt_factors[0] * LENGTH / n, 1 / _pe_constants(r)["w_sr"]):
                 break  # the stability cap binds: same dt as the first factor
-            out, times = _timed(lambda n=n, dtf=dtf: pe_solve(n, r, variant, dt_factor=dtf, tol=tol), repeats)
+            out, times = _pe_timed(repeats, n, r, variant, dt_factor=dtf, tol=tol)
             err = abs(out["w"] - ref) / ref
             rows.append(_row(code="PyElastica", variant=variant, Lr=Lr, stage="matched", target=target, elements=n,
                              w=out["w"], err_model=err, err_table=abs(out["w"] - TABLE_W) / TABLE_W, times=times,
@@ -312,7 +347,7 @@ def _damping_scan(r: float, Lr: int, n: int, tol: float, log) -> list[dict]:  # 
     ref = reference(r, "PyElastica")
     rows = []
     for gf in (0.5, 1.0, 2.0, 4.0):
-        out, times = _timed(lambda gf=gf: pe_solve(n, r, "standard", gamma_factor=gf, tol=tol), 1)
+        out, times = _pe_timed(1, n, r, "standard", gamma_factor=gf, tol=tol)
         rows.append(_row(code="PyElastica", variant="standard", Lr=Lr, stage="damping", elements=n, w=out["w"],
                          err_model=abs(out["w"] - ref) / ref, err_table=abs(out["w"] - TABLE_W) / TABLE_W,
                          times=times, steps=out["steps"], dt=out["dt"], dt_factor=0.01, gamma_factor=gf, tol=tol,
@@ -349,12 +384,15 @@ def _meta() -> dict:
             "cores": os.cpu_count(), "versions": vers, "date": time.strftime("%Y-%m-%d %H:%M %Z")}
 
 
-def run(cases, repeats: int = 3, dt_factors=(0.01, 0.02), damping_scan: bool = True, log=print) -> dict:  # noqa: ANN001
-    """Every measurement; ``cases`` is a list of (L/r, targets). Returns the raw results."""
+def run(cases, repeats: int = 3, dt_factors=(0.01, 0.02), damping_scan: bool = True, log=print,  # noqa: ANN001
+        max_elements: int = PE_SEQ[-1]) -> dict:
+    """Every measurement; ``cases`` is a list of (L/r, targets); PyElastica's refinement stops at
+    ``max_elements``. Returns the raw results."""
+    seq = tuple(n for n in PE_SEQ if n <= max_elements)
     raw = {"meta": _meta(), "params": {"k": K, "L": LENGTH, "E": E, "nu": NU, "G": G, "rho": RHO,
                                        "alpha_pe": ALPHA_PE, "sweep_tol": SWEEP_TOL,
                                        "timed_tol_fraction": TIMED_TOL_FRACTION, "repeats": repeats,
-                                       "dt_factors": list(dt_factors), "cases": [[lr, list(t)] for lr, t in cases]},
+                                       "dt_factors": list(dt_factors), "pe_max_elements": seq[-1], "cases": [[lr, list(t)] for lr, t in cases]},
            "refs": {}, "rows": [], "load": {"start": _load()}}
     fe_all: list[dict] = []
     for Lr, targets in cases:
@@ -370,12 +408,12 @@ def run(cases, repeats: int = 3, dt_factors=(0.01, 0.02), damping_scan: bool = T
         r = LENGTH / Lr
         sweeps = {}
         for variant in PE_VARIANTS:
-            sweeps[variant] = _pe_sweep(r, Lr, variant, min(targets), log)
+            sweeps[variant] = _pe_sweep(r, Lr, variant, min(targets), seq, log)
             raw["rows"] += sweeps[variant]
             raw["load"][f"after PyElastica sweep {variant} L/r={Lr}"] = _load()
         for target in targets:
             for variant in PE_VARIANTS:
-                raw["rows"] += _pe_matched(r, Lr, variant, target, sweeps[variant], dt_factors, repeats, log)
+                raw["rows"] += _pe_matched(r, Lr, variant, target, sweeps[variant], dt_factors, repeats, seq, log)
             raw["rows"] += _fe_matched(fe_all, r, Lr, target, repeats, log)
             raw["load"][f"after timed runs L/r={Lr} target={target:g}"] = _load()
     if damping_scan:
@@ -456,7 +494,8 @@ def render_markdown(raw: dict) -> str:  # noqa: C901
     a("## Time to reach a tip error target")
     a("")
     a("Coarsest discretisation of a fixed refinement sequence whose tip error is below the target "
-      f"(fenics-fibers N in {list(FE_SEQ)}, PyElastica n in {list(PE_SEQ)}); wall time of that run "
+      f"(fenics-fibers N in {list(FE_SEQ)}, PyElastica n in "
+      f"{[n for n in PE_SEQ if n <= p.get('pe_max_elements', PE_SEQ[-1])]}); wall time of that run "
       f"(build + solve, JIT before timing), median of {p['repeats']} runs. PyElastica runs stop at "
       f"tol = {p['timed_tol_fraction']:g} x target (see below).")
     a("")
@@ -493,7 +532,14 @@ def render_markdown(raw: dict) -> str:  # noqa: C901
                 a("")
             missing = [v for v in PE_VARIANTS if not any(x["variant"] == v for x in pes)]
             for v in missing:
-                a(f"PyElastica ({v} clamp) did not reach {target:g} within n <= {PE_SEQ[-1]} in this run.")
+                a(f"PyElastica ({v} clamp) did not reach {target:g} within n <= "
+                  f"{p.get('pe_max_elements', PE_SEQ[-1])} in this run.")
+                finest = [x for x in rows if x["stage"] == "sweep" and x["code"] == "PyElastica"
+                          and x["variant"] == v and x["Lr"] == lr]
+                if finest:
+                    x = max(finest, key=lambda x: x["elements"])
+                    a(f"Its finest sweep run, n = {x['elements']}, has a tip error of {x['err_model']:.2e} and took "
+                      f"{x['time']:.3g} s ({x['steps']:,} time steps, stopping tolerance {x['tol']:g}).")
                 a("")
     # ---- sweeps
     a("## Refinement sweeps")
@@ -626,6 +672,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=str(HERE / "results"))
     ap.add_argument("--save-raw", default=None, help="also write the raw results (JSON) here")
     ap.add_argument("--render", default=None, help="only rewrite the outputs from this raw JSON file")
+    ap.add_argument("--cache", default=None,
+                    help="JSON-lines file of PyElastica runs: appended to as runs finish, read on a restart "
+                         "(an interrupted run resumes)")
+    ap.add_argument("--max-elements", type=int, default=PE_SEQ[-1],
+                    help=f"largest PyElastica n of the refinement (default {PE_SEQ[-1]}; a run's time grows ~n^2)")
     args = ap.parse_args(argv)
     if args.render:
         raw = json.loads(Path(args.render).read_text())
@@ -636,9 +687,11 @@ def main(argv: list[str] | None = None) -> int:
             print("PyElastica is missing: .venv/bin/pip install pyelastica (benchmark-only dependency)")
             return 2
         cases = [(100, (1e-2,))] if args.quick else [(100, (1e-2, 1e-3)), (300, (1e-2,))]
+        if args.cache:
+            _load_cache(Path(args.cache))
         t = time.perf_counter()
         raw = run(cases, repeats=args.repeats, damping_scan=not args.quick,
-                  log=lambda s: print(s, flush=True))
+                  log=lambda s: print(s, flush=True), max_elements=args.max_elements)
         raw["total_time"] = time.perf_counter() - t
         if args.save_raw:
             Path(args.save_raw).write_text(json.dumps(raw, indent=1))
