@@ -1,1 +1,2 @@
-"""Post-processing of experiments and simulations: critical strain, fold changes, microrheology."""
+"""Post-processing of experiments and simulations: critical strain, fold changes, microrheology,
+the seed's energy estimators."""
