@@ -23,9 +23,9 @@ the bending energy of fibers that have re-oriented. fenics-fibers' own energies
 these estimators exist to compare with the seed on its own terms (docs/results.md).
 
 The seed does not say whether :math:`s_i` and :math:`l_i` are the reference or the current
-element axis and length; ``axis`` chooses (default: current, as Abaqus reports beam section
-quantities in the current frame), and both lengths enter Eqs. 5-7 as :math:`l_i` = the
-reference length (the choice changes the sums by the order of the axial strain).
+element axis and length. ``axis`` chooses the axis (default: current, as Abaqus reports beam
+section quantities in the current frame); the length :math:`l_i` of Eqs. 5-7 is taken as the
+reference length (the other choice changes the sums by the order of the axial strain).
 
 Serial post-processing (numpy): call it on one rank with the whole network.
 Units: um, MPa, uN um.
