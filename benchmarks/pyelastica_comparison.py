@@ -1,7 +1,7 @@
 """fenics-fibers against PyElastica on the elastica k = 3, at matched tip error (issue 5, benchmark 4).
 
 The same physical problem in both codes: a straight cantilever of length L = 10 um and radius
-r = L / 100 (``--slenderness``; a second, cheaper set of targets at L / r = 300), E = 10 MPa,
+r = L / 100 (targets 1e-2 and 1e-3; also L / r = 300, target 1e-2 only; ``--slenderness`` picks one), E = 10 MPa,
 nu = 0.3 (G = E / (2 (1 + nu)) given to PyElastica explicitly), clamped at s = 0, under a dead
 transverse tip force P = k EI / L^2 with k = 3 (reference tip deflection w / L = 0.60325,
 beam-benchmarks.md table 3). Units: um, uN, MPa.
@@ -228,6 +228,7 @@ def _timed(fn, repeats: int):  # noqa: ANN001, ANN202
 #: resumes from them instead of re-running hours of explicit time stepping
 _CACHE: dict[str, dict] = {}
 _CACHE_FILE: list[Path] = []
+_CACHE_USE = {"read": 0, "run": 0}  # PyElastica runs of this invocation: from the cache, measured now
 
 
 def _load_cache(path: Path) -> None:
@@ -245,7 +246,9 @@ def _pe_timed(repeats: int, n: int, r: float, variant: str = "standard", **kw): 
     key = json.dumps({"n": n, "r": r, "variant": variant, "repeats": repeats, **kw}, sort_keys=True)
     if key in _CACHE:
         entry = _CACHE[key]
+        _CACHE_USE["read"] += 1
         return entry["out"], (entry["wall"], entry["cpu"])
+    _CACHE_USE["run"] += 1
     out, (wall, cpu) = _timed(lambda: pe_solve(n, r, variant, **kw), repeats)
     out = {k: (v.item() if hasattr(v, "item") else v) for k, v in out.items()}
     _CACHE[key] = entry = {"key": key, "out": out, "wall": wall, "cpu": cpu}
@@ -420,6 +423,7 @@ def run(cases, repeats: int = 3, dt_factors=(0.01, 0.02), damping_scan: bool = T
         Lr = cases[0][0]
         raw["rows"] += _damping_scan(LENGTH / Lr, Lr, 80, 1e-5, log)
     raw["load"]["end"] = _load()
+    raw["cache"] = {"file": str(_CACHE_FILE[0]) if _CACHE_FILE else None, **_CACHE_USE}
     return raw
 
 
@@ -602,6 +606,11 @@ def render_markdown(raw: dict) -> str:  # noqa: C901
     a("- The machine was shared with other jobs (other developers' runs) during the measurement: wall times are "
       "noisy, and both codes ran single-threaded, serially, in one process. Load average (1, 5, 15 min): "
       + "; ".join(f"{k}: {v}" for k, v in raw["load"].items()) + ".")
+    cache = raw.get("cache") or {}
+    if cache.get("read"):
+        a(f"- {cache['read']} of the {cache['read'] + cache['run']} PyElastica runs were read from the cache "
+          f"`{cache['file']}`, written by an earlier, interrupted or concurrent invocation: their times were "
+          "measured then, under that invocation's load; the fenics-fibers times were measured in this one.")
     a("- " + ", ".join(f"{k} {v}" for k, v in m["versions"].items()) + ".")
     a("- PyElastica is a benchmark-only dependency (`.venv/bin/pip install pyelastica`; not in pyproject.toml). "
       "Installed into the project venv: the dry run showed it adds numba, llvmlite, tqdm and cma and keeps "
@@ -675,6 +684,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--cache", default=None,
                     help="JSON-lines file of PyElastica runs: appended to as runs finish, read on a restart "
                          "(an interrupted run resumes)")
+    ap.add_argument("--slenderness", type=int, choices=(100, 300), default=None,
+                    help="only this L/r (with its targets); default: both")
     ap.add_argument("--max-elements", type=int, default=PE_SEQ[-1],
                     help=f"largest PyElastica n of the refinement (default {PE_SEQ[-1]}; a run's time grows ~n^2)")
     args = ap.parse_args(argv)
@@ -687,6 +698,11 @@ def main(argv: list[str] | None = None) -> int:
             print("PyElastica is missing: .venv/bin/pip install pyelastica (benchmark-only dependency)")
             return 2
         cases = [(100, (1e-2,))] if args.quick else [(100, (1e-2, 1e-3)), (300, (1e-2,))]
+        if args.slenderness is not None:
+            cases = [c for c in cases if c[0] == args.slenderness]
+            if not cases:
+                print(f"--slenderness {args.slenderness}: not a case of this run (--quick: 100 only)")
+                return 2
         if args.cache:
             _load_cache(Path(args.cache))
         t = time.perf_counter()
