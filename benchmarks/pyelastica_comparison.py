@@ -33,8 +33,9 @@ the static state of each n), then the selected n is re-run with ``tol`` = 0.02 x
 
 Writes ``benchmarks/results/pyelastica.csv`` and ``pyelastica.md``. Run:
 ``.venv/bin/python benchmarks/pyelastica_comparison.py`` (``--quick``: 1e-2 only, L/r = 100).
-A PyElastica run's time grows ~n^2 (steps ~n, cost per step ~n): the standard clamp's sweep to
-n = 512 takes about an hour, to 2048 (the end of the sequence) a day; ``--max-elements`` caps it.
+A PyElastica run's time grows ~n^2 (steps ~n, cost per step ~n): at L/r = 100 the standard
+clamp's sweep to n = 512 took 42 min on a loaded machine (2026-12-17); to 2048, the end of the
+sequence, it would take about ten hours more (extrapolated). ``--max-elements`` caps it.
 ``--cache FILE`` appends every PyElastica run to FILE as it finishes and reads FILE on a restart,
 so an interrupted run resumes. ``--save-raw FILE`` keeps the raw results; ``--render FILE``
 rewrites the outputs from them.
