@@ -94,10 +94,15 @@ def options(args: argparse.Namespace, max_strain: float) -> TensileOptions:
     return TensileOptions(max_strain=max_strain, radius=args.radius, probes=ProbeOptions(count=0), fields=False)
 
 
+def _seed_suffix(args: argparse.Namespace) -> str:
+    """``_s<seed>`` in file and folder names; none for seed 1 (the names of the first runs)."""
+    return "" if args.seed == 1 else f"_s{args.seed}"
+
+
 def checkpoint(args: argparse.Namespace, net, comm) -> Path:  # noqa: ANN001
     """Stretch to the start strain once; the folder is reused by later calls."""
-    seed = "" if args.seed == 1 else f"_s{args.seed}"  # (seed 1: the folder name of the first runs)
-    folder = Path(args.work) / f"start_c{args.cells}_a{args.cell_size}_z{args.z}_r{args.radius}_e{args.start}{seed}"
+    folder = Path(args.work) / (f"start_c{args.cells}_a{args.cell_size}_z{args.z}_r{args.radius}_e{args.start}"
+                                + _seed_suffix(args))
     if (folder / "checkpoint.npz").exists():
         return folder
     test = TensileTest(net, options(args, args.start), comm=comm)
@@ -163,8 +168,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default=None, help="output stem (default results/cascade_rules_c<cells>)")
     args = ap.parse_args(argv)
     if args.out is None:
-        seed = "" if args.seed == 1 else f"_s{args.seed}"
-        args.out = str(HERE / "results" / f"cascade_rules_c{args.cells}{seed}")
+        args.out = str(HERE / "results" / f"cascade_rules_c{args.cells}{_seed_suffix(args)}")
     comm = MPI.COMM_WORLD
     net = network(args)
     start = checkpoint(args, net, comm)

@@ -27,7 +27,7 @@ from pathlib import Path
 
 import fenics_fibers._mpi  # noqa: F401  (MPI before DOLFINx)
 from fenics_fibers.analysis.curves import critical_strain
-from fenics_fibers.analysis.seed_energies import seed_energies_from_vtu
+from fenics_fibers.analysis.seed_energies import read_record, seed_energies
 from fenics_fibers.errors import InputError
 from fenics_fibers.io.atomic import write_text
 
@@ -51,9 +51,9 @@ def run_rows(run: Path) -> list[dict]:
     E, nu = float(meta["options"]["E"]), float(meta["options"]["nu"])
     rows = []
     for strain, vtu in records(run):
-        cur = seed_energies_from_vtu(vtu, E, nu)
-        ref = seed_energies_from_vtu(vtu, E, nu, axis="reference")["seed"]
-        s, x = cur["seed"], cur["exact"]
+        rec = read_record(vtu)
+        args = (rec["reference"], rec["displacement"], rec["rotation"], rec["elements"], rec["radius"], E, nu)
+        s, ref, x = seed_energies(*args), seed_energies(*args, axis="reference"), rec["exact"]
         if x["bending"] <= 0:  # the unloaded record
             continue
         rows.append({"run": run.name, "strain": strain, "Us_over_Ub": x["stretch"] / x["bending"],

@@ -42,7 +42,7 @@ import numpy.typing as npt
 
 from fenics_fibers.errors import InputError
 
-__all__ = ["seed_energies", "seed_energies_from_vtu"]
+__all__ = ["read_record", "seed_energies", "seed_energies_from_vtu"]
 
 
 def seed_energies(reference: npt.ArrayLike, displacement: npt.ArrayLike, rotation: npt.ArrayLike,
@@ -91,19 +91,17 @@ def seed_energies(reference: npt.ArrayLike, displacement: npt.ArrayLike, rotatio
             "torsion": float(np.sum(0.5 * G * 2.0 * inertia * twist**2 / L))}
 
 
-def seed_energies_from_vtu(path: str | os.PathLike, E: float, nu: float,
-                           axis: str = "current") -> dict[str, dict[str, float]]:
-    """The seed's estimators and fenics-fibers' own energies of one record's VTU file.
+def read_record(path: str | os.PathLike) -> dict:
+    """The arrays of one record's VTU file that the estimators and the comparison need.
 
     Args:
         path: A ``fields/*.vtu`` file of a run (deformed points, point data ``displacement``
             and ``rotation``, cell data ``radius`` and ``energy_*``).
-        E: Young's modulus of the run, MPa (its meta.json).
-        nu: Poisson ratio of the run.
-        axis: See :func:`seed_energies`.
 
     Returns:
-        ``{"seed": {...}, "exact": {"stretch", "bending", "torsion", "shear"}}`` in uN um.
+        ``{"reference", "displacement", "rotation", "elements", "radius"}`` (um, rad) and
+        ``"exact"``: fenics-fibers' integrated ``{"stretch", "bending", "torsion", "shear"}``
+        in uN um.
     """
     import meshio
 
@@ -119,7 +117,26 @@ def seed_energies_from_vtu(path: str | os.PathLike, E: float, nu: float,
         raise InputError(f"not a fenics-fibers record (missing {missing or 'a single line cell block'})",
                          file=path)
     u = np.asarray(m.point_data["displacement"])
-    seed = seed_energies(m.points - u, u, m.point_data["rotation"], m.cells[0].data,
-                         np.asarray(m.cell_data["radius"][0]), E, nu, axis)
-    exact = {k: float(np.sum(m.cell_data[f"energy_{k}"][0])) for k in ("stretch", "bending", "torsion", "shear")}
-    return {"seed": seed, "exact": exact}
+    return {"reference": m.points - u, "displacement": u, "rotation": np.asarray(m.point_data["rotation"]),
+            "elements": m.cells[0].data, "radius": np.asarray(m.cell_data["radius"][0]),
+            "exact": {k: float(np.sum(m.cell_data[f"energy_{k}"][0]))
+                      for k in ("stretch", "bending", "torsion", "shear")}}
+
+
+def seed_energies_from_vtu(path: str | os.PathLike, E: float, nu: float,
+                           axis: str = "current") -> dict[str, dict[str, float]]:
+    """The seed's estimators and fenics-fibers' own energies of one record's VTU file.
+
+    Args:
+        path: A ``fields/*.vtu`` file of a run (see :func:`read_record`).
+        E: Young's modulus of the run, MPa (its meta.json).
+        nu: Poisson ratio of the run.
+        axis: See :func:`seed_energies`.
+
+    Returns:
+        ``{"seed": {...}, "exact": {"stretch", "bending", "torsion", "shear"}}`` in uN um.
+    """
+    rec = read_record(path)
+    seed = seed_energies(rec["reference"], rec["displacement"], rec["rotation"], rec["elements"], rec["radius"],
+                         E, nu, axis)
+    return {"seed": seed, "exact": rec["exact"]}
