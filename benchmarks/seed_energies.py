@@ -21,8 +21,8 @@ import argparse
 import csv
 import io
 import json
-import re
 import sys
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import fenics_fibers._mpi  # noqa: F401  (MPI before DOLFINx)
@@ -30,6 +30,7 @@ from fenics_fibers.analysis.curves import critical_strain
 from fenics_fibers.analysis.seed_energies import read_record, seed_energies
 from fenics_fibers.errors import InputError
 from fenics_fibers.io.atomic import write_text
+from fenics_fibers.io.results import read_pvd
 
 FIELDS = ["run", "strain", "Us_over_Ub", "Us_over_Ub_seed", "Us_over_Ub_seed_reference_axis", "Us_seed_over_Us",
           "Ub_seed_over_Ub", "Ut_seed_over_Ut", "U_stretch", "U_bend", "U_torsion", "Us_seed", "Ub_seed",
@@ -41,8 +42,7 @@ def records(run: Path) -> list[tuple[float, Path]]:
     pvd = run / "stretch.pvd"
     if not pvd.exists():
         raise InputError("no stretch.pvd: was the run made with fields?", file=pvd)
-    out = [(float(t), run / f) for t, f in re.findall(r'timestep="([^"]+)"[^>]*file="([^"]+)"', pvd.read_text())]
-    return sorted((t, f) for t, f in out if f.exists())
+    return [(t, f) for t, f in read_pvd(pvd) if f.exists()]
 
 
 def run_rows(run: Path) -> list[dict]:
@@ -52,10 +52,11 @@ def run_rows(run: Path) -> list[dict]:
     rows = []
     for strain, vtu in records(run):
         rec = read_record(vtu)
-        args = (rec["reference"], rec["displacement"], rec["rotation"], rec["elements"], rec["radius"], E, nu)
-        s, ref, x = seed_energies(*args), seed_energies(*args, axis="reference"), rec["exact"]
+        x = rec["exact"]
         if x["bending"] <= 0:  # the unloaded record
             continue
+        args = (rec["reference"], rec["displacement"], rec["rotation"], rec["elements"], rec["radius"], E, nu)
+        s, ref = seed_energies(*args), seed_energies(*args, axis="reference")
         rows.append({"run": run.name, "strain": strain, "Us_over_Ub": x["stretch"] / x["bending"],
                      "Us_over_Ub_seed": s["stretch"] / s["bending"],
                      "Us_over_Ub_seed_reference_axis": ref["stretch"] / ref["bending"],
@@ -68,7 +69,7 @@ def run_rows(run: Path) -> list[dict]:
 
 
 def _eps(rows: list[dict], key: str) -> str:
-    e = critical_strain([{"strain": r["strain"], "Us_over_Ub": r[key]} for r in rows])
+    e = critical_strain(rows, key=key)
     return "not crossed" if e is None else f"{100 * e:.1f} %"
 
 
@@ -105,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         by_run = {run.name: run_rows(run) for run in args.runs}
-    except (InputError, OSError, KeyError, json.JSONDecodeError) as exc:
+    except (InputError, OSError, KeyError, json.JSONDecodeError, ET.ParseError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     buf = io.StringIO()

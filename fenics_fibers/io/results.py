@@ -23,7 +23,7 @@ import numpy.typing as npt
 from fenics_fibers.errors import InputError
 from fenics_fibers.io.atomic import atomic_path, ensure_dir, write_text
 
-__all__ = ["ResultFolder", "read_csv", "package_versions", "machine_description"]
+__all__ = ["ResultFolder", "read_csv", "read_pvd", "package_versions", "machine_description"]
 
 
 def _fmt(v: Any) -> str:
@@ -34,6 +34,29 @@ def _fmt(v: Any) -> str:
     if isinstance(v, (int, np.integer)):
         return str(int(v))
     return "" if v is None else str(v)
+
+
+def read_pvd(path: str | os.PathLike) -> list[tuple[float, Path]]:
+    """The (time, file) entries of a PVD index, in time order (the inverse of :meth:`ResultFolder.write_fields`).
+
+    Args:
+        path: ``<stem>.pvd`` of a run folder.
+
+    Returns:
+        ``(load parameter, VTU path)`` pairs; the paths are resolved against the PVD's folder.
+
+    Raises:
+        OSError, xml.etree.ElementTree.ParseError: The file is missing or not XML.
+    """
+    import xml.etree.ElementTree as ET
+
+    path = Path(path)
+    out = []
+    for ds in ET.parse(path).getroot().iter("DataSet"):
+        t, f = ds.get("timestep"), ds.get("file")
+        if t is not None and f is not None:
+            out.append((float(t), path.parent / f))
+    return sorted(out, key=lambda e: e[0])
 
 
 def read_csv(path: str | os.PathLike) -> list[dict[str, str]]:

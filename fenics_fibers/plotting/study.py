@@ -68,7 +68,7 @@ import numpy as np
 
 from fenics_fibers.analysis.curves import mean_se
 from fenics_fibers.io.atomic import ensure_dir, write_text
-from fenics_fibers.io.results import ResultFolder, read_csv
+from fenics_fibers.io.results import ResultFolder, read_csv, read_pvd
 from fenics_fibers.plotting.curves import save_figure
 
 __all__ = ["plot_study", "CURVE_COLUMNS", "DISTRIBUTION_COLUMNS", "HISTOGRAM_COLUMNS", "RENDER_COLUMNS",
@@ -868,16 +868,6 @@ def _s5(ctx: _Ctx) -> None:
 
 
 # --------------------------------------------------------------------------- pictures
-def _read_pvd(path: Path) -> list[tuple[float, Path]]:
-    root = ET.parse(path).getroot()
-    out = []
-    for ds in root.iter("DataSet"):
-        t, f = ds.get("timestep"), ds.get("file")
-        if t is not None and f is not None:
-            out.append((float(t), path.parent / f))
-    return sorted(out, key=lambda e: e[0])
-
-
 def _render_run(ctx: _Ctx) -> dict | None:
     g = ctx.tables["global"]
     runs = []
@@ -915,7 +905,7 @@ def _renders(ctx: _Ctx) -> None:
         return
     try:
         meta = json.loads((folder / "meta.json").read_text())
-        entries = _read_pvd(pvd)
+        entries = read_pvd(pvd)
     except (OSError, ValueError, ET.ParseError) as exc:
         ctx.note(tag, f"{run['run']}: cannot read meta.json or stretch.pvd ({exc})")
         return
