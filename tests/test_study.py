@@ -34,6 +34,7 @@ from fenics_fibers.scenes.study import Study, parse_study, run_study
     ({"network": {"cells": 2.5}}, "network.cells"),
     ({"solver": {"rtoll": 1e-9}}, "solver.rtoll"),
     ({"studies": {}}, "studies"),
+    ({"study": {"grips": "glued"}}, "study.grips"),
 ])
 def test_bad_study_files_name_the_key(data, needle):
     with pytest.raises(SceneError) as info:
@@ -54,6 +55,15 @@ def test_descent_keys_reach_the_runs(tmp_path):
     meta = json.loads((tmp_path / "runs" / "z3.7_d0.2_s1" / "meta.json").read_text())
     assert meta["options"]["descent"]["method"] == "lm" and meta["options"]["descent"]["max_iterations"] == 123
     assert meta["options"]["descent"]["shift_memory"] is True
+    assert meta["options"]["grips"] == "sliding" and len(meta["pins"]) == 2
+
+
+def test_grips_reach_the_runs(tmp_path):
+    study = parse_study({"study": {"preset": "tiny", "z": [3.7], "diameter": [0.2], "seeds": [1], "probes": [0],
+                                   "max_strain": 0.05, "record_every": 0.05, "fields": False, "grips": "clamped"}})
+    assert [s["status"] for s in run_study(study, tmp_path, quiet=True)] == ["complete"]
+    meta = json.loads((tmp_path / "runs" / "z3.7_d0.2_s1" / "meta.json").read_text())
+    assert meta["options"]["grips"] == "clamped" and meta["pins"] == []
 
 
 def test_grid_order_and_names():

@@ -398,3 +398,53 @@ def test_resume_trims_the_step_log_to_the_checkpoint(tmp_path, sign):
     kept = [json.loads(line) for line in log.read_text().splitlines()]
     assert [r["step"] for r in kept] == [0, 1, 2]
     assert log.read_text().endswith("\n")
+
+
+def test_grips_hold_the_faces_and_stiffen_the_test():
+    """``sliding`` leaves the faces free in their planes, ``fixed-base`` holds the bottom
+    face's translations, ``clamped`` also the top face's across the axis; each added
+    constraint can only raise the energy at a given stretch (a minimum over fewer states)."""
+    net = small_network(cells=3)
+    bottom, top = net.groups["bottom"], net.groups["top"]
+    lateral = [0, 2]
+    energy, force = {}, {}
+    for grips in ("sliding", "fixed-base", "clamped"):
+        test = TensileTest(net, TensileOptions(grips=grips, strains=[0.05], probes=ProbeOptions(count=0),
+                                               fields=False), comm=MPI.COMM_SELF)
+        test.continuation.advance_to(0.05)
+        u = test.system.nodal_values()[:, :3]
+        assert np.allclose(u[top, 1], 0.05 * test.L, rtol=0, atol=1e-12)
+        assert np.allclose(u[bottom, 1], 0.0, rtol=0, atol=1e-14)
+        base_lateral = np.abs(u[np.ix_(bottom, lateral)]).max()
+        top_lateral = np.abs(u[np.ix_(top, lateral)]).max()
+        if grips == "sliding":
+            assert base_lateral > 1e-3 and top_lateral > 1e-3   # the faces contract
+        elif grips == "fixed-base":
+            assert base_lateral == 0.0 and top_lateral > 1e-3
+        else:
+            assert base_lateral == 0.0 and top_lateral == 0.0
+        energy[grips] = test.system.total_energy()
+        force[grips] = test.axial_force()
+    assert energy["sliding"] < energy["fixed-base"] < energy["clamped"]
+    assert force["sliding"] < force["fixed-base"] < force["clamped"]
+
+
+def test_grips_are_physics_for_a_resume_and_checked(tmp_path):
+    from fenics_fibers.errors import InputError
+
+    net = small_network(cells=3)
+    base = dict(strains=[0.05], probes=ProbeOptions(count=0), fields=False)
+    TensileTest(net, TensileOptions(grips="clamped", **base), comm=MPI.COMM_SELF).run(tmp_path / "a")
+    with pytest.raises(InputError, match="another network or other options"):
+        TensileTest(net, TensileOptions(**base), comm=MPI.COMM_SELF).run(tmp_path / "a", resume=True)
+    # the default keeps the fingerprint that checkpoints written before grips existed carry
+    import hashlib
+
+    t = TensileTest(net, TensileOptions(**base), comm=MPI.COMM_SELF)
+    old = t.options.as_dict()
+    del old["grips"], old["descent"]
+    data = json.dumps({"options": old, "nodes": net.num_nodes, "elements": net.num_elements,
+                       "coords": hashlib.sha256(net.nodes.tobytes()).hexdigest()}, sort_keys=True)
+    assert t._fingerprint() == hashlib.sha256(data.encode()).hexdigest()[:16]
+    with pytest.raises(InputError, match="grips"):
+        TensileTest(net, TensileOptions(grips="glued", **base), comm=MPI.COMM_SELF)

@@ -9,6 +9,13 @@ Boundary conditions (box :math:`[0, L]^3`, stretch axis y):
   bottom node nearest the bottom face's centre (pin A) and :math:`u_z = 0` at the bottom
   node farthest from A in x (pin B). Lateral contraction stays free.
 
+These are the default ``grips = "sliding"``: the faces slide freely in their planes. Two
+other grips hold the faces laterally, as glued plates would (the seed says only that "the
+nodes at the bottom of the network were fixed, whereas the nodes at the top were pulled
+upwards"): ``"fixed-base"`` holds all three translations of the bottom face (the top face
+moves along y only), ``"clamped"`` also holds the top face's x and z translations. In
+every case nodal rotations stay free.
+
 At every recorded strain (default every 2.5 %, the solver chooses its own steps in
 between) the test records the nominal stress :math:`\sigma = F_y / (L_x L_z)`, the
 differential modulus :math:`K = d\sigma/d\varepsilon` from the tangent (one linear solve),
@@ -55,6 +62,9 @@ __all__ = ["TensileOptions", "TensileTest", "GLOBAL_COLUMNS", "PROBE_COLUMNS", "
 #: loading axis -> (axis index, base face, loaded face)
 AXES = {"x": (0, "x0", "x1"), "y": (1, "bottom", "top"), "z": (2, "z0", "z1")}
 
+#: how the base and loaded faces are held (module docstring)
+GRIPS = ("sliding", "fixed-base", "clamped")
+
 GLOBAL_COLUMNS = [
     "strain", "stress_MPa", "force_uN", "modulus_MPa", "modulus_fd_MPa", "U_stretch", "U_bend", "U_torsion",
     "U_shear", "U_total", "Us_over_Ub", "work_uN_um", "nop", "lateral_strain_x", "lateral_strain_y", "lateral_strain_z",
@@ -98,6 +108,9 @@ class TensileOptions:
         axis: Loading axis ``x``, ``y`` (default, the seed's) or ``z``: the base face
             (``x0``, ``bottom``, ``z0``) is held along the axis, the opposite face
             (``x1``, ``top``, ``z1``) is displaced.
+        grips: How the two loaded faces are held across the axis: ``sliding`` (free in
+            their planes, the default), ``fixed-base`` (the base face's translations all
+            zero) or ``clamped`` (both faces held across the axis). Rotations stay free.
         max_strain: Largest nominal strain (seed: 0.63, 60 um on 95 um); negative for a
             compression test.
         record_every: Strain between records (seed: 0.025).
@@ -121,6 +134,7 @@ class TensileOptions:
     """
 
     axis: str = "y"
+    grips: str = "sliding"
     max_strain: float = 0.63
     record_every: float = 0.025
     strains: list[float] | None = None
@@ -142,6 +156,8 @@ class TensileOptions:
         """The recorded strains, validated (from 0, strictly monotonic)."""
         if self.axis not in AXES:
             raise InputError("loading axis must be x, y or z", field="axis", value=self.axis)
+        if self.grips not in GRIPS:
+            raise InputError(f"grips must be one of {', '.join(GRIPS)}", field="grips", value=self.grips)
         if self.strains is None:
             sign = -1.0 if self.max_strain < 0 else 1.0
             return [sign * v + 0.0 for v in record_strains(abs(self.max_strain), self.record_every)]
@@ -256,8 +272,10 @@ class TensileTest:
                                  **extra)
         self.supports = self._supports()
         L, comp = self.L, ["ux", "uy", "uz"][self.axis]
-        self.problem = StaticProblem(self.system, self.supports + [
-            Constraint(self.loaded, [comp], lambda lam: lam * L)])
+        loaded = [Constraint(self.loaded, [comp], lambda lam: lam * L)]
+        if o.grips == "clamped":
+            loaded.append(Constraint(self.loaded, [c for c in ("ux", "uy", "uz") if c != comp]))
+        self.problem = StaticProblem(self.system, self.supports + loaded)
         o.continuation.check_stability = o.check_stability
         self.continuation = Continuation(self.problem, o.newton, o.continuation, descent=o.descent,
                                          work_of=lambda: self.axial_force() * L)
@@ -294,7 +312,12 @@ class TensileTest:
         With axis a and the other axes (b, c): pin A (the base node nearest the base
         face's centre) fixes u_b and u_c, pin B (the base node farthest from A along b)
         fixes u_c. These remove the translations along b and c and the rotation about a.
+        With ``grips`` other than ``sliding`` the base face is held in all three
+        translations instead, and there are no pins.
         """
+        if self.options.grips != "sliding":
+            self.pins = ()
+            return [Constraint(self.base, ["ux", "uy", "uz"])]
         net = self.network
         a = self.axis
         b, c = [i for i in range(3) if i != a]
@@ -390,6 +413,9 @@ class TensileTest:
         # the descent method is solver strategy, and checkpoints written before it was an
         # option must keep their fingerprints
         opts.pop("descent", None)
+        # likewise the grips, which were always sliding before they were an option
+        if opts.get("grips") == "sliding":
+            opts.pop("grips")
         if not schedule:
             # the schedule may grow, and the solver strategy may change, on a resume (a
             # stuck run can continue with other solver settings); the physics may not
