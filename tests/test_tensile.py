@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -448,3 +449,30 @@ def test_grips_are_physics_for_a_resume_and_checked(tmp_path):
     assert t._fingerprint() == hashlib.sha256(data.encode()).hexdigest()[:16]
     with pytest.raises(InputError, match="grips"):
         TensileTest(net, TensileOptions(grips="glued", **base), comm=MPI.COMM_SELF)
+
+
+def test_boundary_sensitivity_table(tmp_path, capsys):
+    """benchmarks/boundary_sensitivity.py tables finished runs and refuses unfinished ones."""
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "benchmarks" / "boundary_sensitivity.py"
+    spec = importlib.util.spec_from_file_location("fenics_fibers_boundary_sensitivity", path)
+    bs = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bs)
+    net = small_network(cells=3)
+    for grips in ("sliding", "clamped"):
+        TensileTest(net, TensileOptions(grips=grips, strains=[0.05, 0.1], probes=ProbeOptions(count=0), fields=False),
+                    comm=MPI.COMM_SELF).run(tmp_path / grips)
+    out = tmp_path / "t" / "table"
+    assert bs.main([str(tmp_path / "sliding"), str(tmp_path / "clamped"), "--out", str(out)]) == 0
+    rows = {r["grips"]: r for r in read_csv(out.with_suffix(".csv"))}
+    assert set(rows) == {"sliding", "clamped"}
+    ks = {g: float(r["K0_Pa"]) for g, r in rows.items()}
+    assert ks["clamped"] > ks["sliding"] > 0
+    assert out.with_suffix(".png").stat().st_size > 0 and "| clamped |" in out.with_suffix(".md").read_text()
+    meta = tmp_path / "sliding" / "meta.json"
+    m = json.loads(meta.read_text())
+    m["status"] = "running"
+    meta.write_text(json.dumps(m))
+    assert bs.main([str(tmp_path / "sliding"), "--out", str(out)]) == 2
+    assert "not complete" in capsys.readouterr().err
