@@ -428,6 +428,19 @@ def test_grips_hold_the_faces_and_stiffen_the_test():
         force[grips] = test.axial_force()
     assert energy["sliding"] < energy["fixed-base"] < energy["clamped"]
     assert force["sliding"] < force["fixed-base"] < force["clamped"]
+    # holding the face nodes' rotations as well: zero rotations there, more energy still
+    test = TensileTest(net, TensileOptions(grips="clamped", hold_face_rotations=True, strains=[0.05],
+                                           probes=ProbeOptions(count=2), fields=False), comm=MPI.COMM_SELF)
+    test.continuation.advance_to(0.05)
+    theta = test.system.nodal_values()[:, 3:]
+    faces = np.concatenate([bottom, top])
+    assert np.abs(theta[faces]).max() == 0.0
+    inner = np.setdiff1d(np.arange(net.num_nodes), faces)
+    assert np.abs(theta[inner]).max() > 1e-4
+    assert test.system.total_energy() > energy["clamped"]
+    # and a probe keeps them held
+    held = {(c.group, tuple(c.components)) for c in test.probes.constraints}
+    assert {("bottom", ("rx", "ry", "rz")), ("top", ("rx", "ry", "rz"))} <= held
 
 
 def test_grips_are_physics_for_a_resume_and_checked(tmp_path):
@@ -443,7 +456,7 @@ def test_grips_are_physics_for_a_resume_and_checked(tmp_path):
 
     t = TensileTest(net, TensileOptions(**base), comm=MPI.COMM_SELF)
     old = t.options.as_dict()
-    del old["grips"], old["descent"]
+    del old["grips"], old["hold_face_rotations"], old["descent"]
     data = json.dumps({"options": old, "nodes": net.num_nodes, "elements": net.num_elements,
                        "coords": hashlib.sha256(net.nodes.tobytes()).hexdigest()}, sort_keys=True)
     assert t._fingerprint() == hashlib.sha256(data.encode()).hexdigest()[:16]

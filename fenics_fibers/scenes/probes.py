@@ -109,11 +109,11 @@ def central_nodes(network: Network, count: int, min_degree: int = 3) -> npt.NDAr
 
 
 def probe_constraints(support: Sequence[Constraint], base: str = "bottom") -> list[Constraint]:
-    """Supports during a probe: the base face and pins as while stretching, every other face
-    held in place (all three displacements)."""
+    """Supports during a probe: the stretching supports (the base face, the pins, held face
+    rotations) kept at their current values, every other face held in place (all three
+    displacements)."""
     held = [Constraint(f, ["ux", "uy", "uz"], 0.0, hold=True) for f in FACES if f != base]
-    kept = [Constraint(c.group, list(c.components), 0.0, nodes=c.nodes, hold=True) for c in support
-            if c.group == base or c.group.startswith("pin")]
+    kept = [Constraint(c.group, list(c.components), 0.0, nodes=c.nodes, hold=True) for c in support]
     return held + kept
 
 

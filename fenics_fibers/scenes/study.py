@@ -19,6 +19,7 @@ Example (the seed's grid, see ``benchmarks/study_paper.toml``)::
     record_every = 0.025
     checkpoint_every = 600        # s of wall time between checkpoints inside a record interval
     grips = "sliding"             # or fixed-base, clamped (fenics_fibers.scenes.tensile)
+    hold_face_rotations = false   # true: the bottom and top nodes' rotations held too
 
     [solver]                      # optional: Newton and continuation keys, and the descent
     descent = "inertia"           # inertia (default), lm or qn (docs/solver.md)
@@ -78,6 +79,7 @@ class Study:
     fields: bool = True
     checkpoint_every: float = 600.0
     grips: str = "sliding"
+    hold_face_rotations: bool = False
     network: dict[str, Any] = field(default_factory=dict)
     solver: dict[str, Any] = field(default_factory=dict)
     source: str | None = None
@@ -89,7 +91,8 @@ class Study:
 
 _STUDY_KEYS = {"preset": str, "z": list, "diameter": list, "seeds": list, "probes": list, "max_strain": float,
                "record_every": float, "model": str, "element": str, "probe_method": list, "fields": bool,
-               "checkpoint_every": float, "grips": str}
+               "checkpoint_every": float, "grips": str,
+               "hold_face_rotations": bool}
 _NETWORK_KEYS = {"cells": int, "cell_size": float, "jitter": float, "min_fiber_length": float,
                  "elements_per_fiber": int}
 _SOLVER_KEYS = {"rtol": float, "max_rotation_step": float, "initial_step": float, "min_step": float,
@@ -169,7 +172,8 @@ def _run_one(study: Study, run: StudyRun, out: Path, log) -> dict:  # noqa: ANN0
         (out / "networks").mkdir(parents=True, exist_ok=True)
         write_msh(net, netfile)
     newton, cont, descent = solver_from_table(study.solver, study.source)
-    opts = TensileOptions(grips=study.grips, max_strain=study.max_strain, record_every=study.record_every, model=study.model,
+    opts = TensileOptions(grips=study.grips, hold_face_rotations=study.hold_face_rotations,
+                          max_strain=study.max_strain, record_every=study.record_every, model=study.model,
                           element=study.element, radius=run.diameter / 2,
                           probes=ProbeOptions(count=run.probes, methods=tuple(study.probe_method)),
                           fields=study.fields, newton=newton, continuation=cont, descent=descent)

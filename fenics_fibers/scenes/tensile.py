@@ -13,8 +13,9 @@ These are the default ``grips = "sliding"``: the faces slide freely in their pla
 other grips hold the faces laterally, as glued plates would (the seed says only that "the
 nodes at the bottom of the network were fixed, whereas the nodes at the top were pulled
 upwards"): ``"fixed-base"`` holds all three translations of the bottom face (the top face
-moves along y only), ``"clamped"`` also holds the top face's x and z translations. In
-every case nodal rotations stay free.
+moves along y only), ``"clamped"`` also holds the top face's x and z translations. Nodal
+rotations stay free unless ``hold_face_rotations``, which holds the rotations of the
+nodes on the bottom and the top face (Abaqus' ENCASTRE on a fixed face).
 
 At every recorded strain (default every 2.5 %, the solver chooses its own steps in
 between) the test records the nominal stress :math:`\sigma = F_y / (L_x L_z)`, the
@@ -110,7 +111,9 @@ class TensileOptions:
             (``x1``, ``top``, ``z1``) is displaced.
         grips: How the two loaded faces are held across the axis: ``sliding`` (free in
             their planes, the default), ``fixed-base`` (the base face's translations all
-            zero) or ``clamped`` (both faces held across the axis). Rotations stay free.
+            zero) or ``clamped`` (both faces held across the axis).
+        hold_face_rotations: Also hold the nodal rotations of the base and the loaded
+            face at zero (default False: free).
         max_strain: Largest nominal strain (seed: 0.63, 60 um on 95 um); negative for a
             compression test.
         record_every: Strain between records (seed: 0.025).
@@ -135,6 +138,7 @@ class TensileOptions:
 
     axis: str = "y"
     grips: str = "sliding"
+    hold_face_rotations: bool = False
     max_strain: float = 0.63
     record_every: float = 0.025
     strains: list[float] | None = None
@@ -315,9 +319,11 @@ class TensileTest:
         With ``grips`` other than ``sliding`` the base face is held in all three
         translations instead, and there are no pins.
         """
+        held = ([Constraint(f, ["rx", "ry", "rz"]) for f in (self.base, self.loaded)]
+                if self.options.hold_face_rotations else [])
         if self.options.grips != "sliding":
             self.pins = ()
-            return [Constraint(self.base, ["ux", "uy", "uz"])]
+            return [Constraint(self.base, ["ux", "uy", "uz"])] + held
         net = self.network
         a = self.axis
         b, c = [i for i in range(3) if i != a]
@@ -335,7 +341,7 @@ class TensileTest:
         self.pins = (pa, pb)
         return [Constraint(self.base, [names[a]]),
                 Constraint("pinA", [names[b], names[c]], nodes=np.array([pa])),
-                Constraint("pinB", [names[c]], nodes=np.array([pb]))]
+                Constraint("pinB", [names[c]], nodes=np.array([pb]))] + held
 
     # ----------------------------------------------------------------- record
     def _on_step(self, lam: float) -> None:
@@ -416,6 +422,8 @@ class TensileTest:
         # likewise the grips, which were always sliding before they were an option
         if opts.get("grips") == "sliding":
             opts.pop("grips")
+        if opts.get("hold_face_rotations") is False:
+            opts.pop("hold_face_rotations")
         if not schedule:
             # the schedule may grow, and the solver strategy may change, on a resume (a
             # stuck run can continue with other solver settings); the physics may not
