@@ -5,7 +5,7 @@
 Each RUN_DIR is a finished ``fenics-fibers stretch`` (or study run) folder with ``meta.json``
 and ``global.csv``, e.g. the same network stretched with ``--grips sliding``, ``fixed-base``
 and ``clamped`` (fenics_fibers.scenes.tensile), or with another ``--nu``. For every run the
-table gives its network, fiber diameter, grips and Poisson ratio, the critical strain
+table gives its network, fiber diameter, grips, held face rotations and Poisson ratio, the critical strain
 eps_cr (Us/Ub = 1, interpolated as :func:`fenics_fibers.analysis.curves.critical_strain`),
 the initial modulus K(0), the fold change K/K(0), the nominal stress, Us/Ub and the Poisson
 ratio of the lateral faces at a few strains, and the solver's effort and wall time.
@@ -64,7 +64,8 @@ def run_row(run: Path) -> tuple[dict, list[dict]]:
         "run": run.name, "network": Path(str(meta.get("network"))).name,
         "nodes": meta["network_statistics"]["nodes"],
         "diameter_um": None if radius is None else round(2 * float(radius), 6),
-        "grips": o.get("grips", "sliding"), "nu": float(o["nu"]),
+        "grips": o.get("grips", "sliding"),
+        "held_rotations": o.get("held_rotations", "none"), "nu": float(o["nu"]),
         "eps_cr": critical_strain(rows), "K0_Pa": k0 * PA,
     }
     for s in AT:
@@ -89,7 +90,7 @@ def _fmt(v: object) -> str:
 
 def markdown(rows: list[dict]) -> str:
     """The table as GitHub markdown (eps_cr in %)."""
-    cols = ["run", "nodes", "diameter_um", "grips", "nu", "eps_cr %", "K0_Pa"]
+    cols = ["run", "nodes", "diameter_um", "grips", "held_rotations", "nu", "eps_cr %", "K0_Pa"]
     cols += [f"K_over_K0_{100 * s:g}" for s in AT] + [f"stress_Pa_{100 * s:g}" for s in (0.4, 0.6)]
     cols += [f"Us_over_Ub_{100 * s:g}" for s in (0.3, 0.4)] + ["poisson_40", "steps", "factorizations", "wall_s"]
     out = io.StringIO()

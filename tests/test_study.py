@@ -35,6 +35,7 @@ from fenics_fibers.scenes.study import Study, parse_study, run_study
     ({"solver": {"rtoll": 1e-9}}, "solver.rtoll"),
     ({"studies": {}}, "studies"),
     ({"study": {"grips": "glued"}}, "study.grips"),
+    ({"study": {"held_rotations": "all"}}, "study.held_rotations"),
 ])
 def test_bad_study_files_name_the_key(data, needle):
     with pytest.raises(SceneError) as info:

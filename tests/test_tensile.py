@@ -429,7 +429,7 @@ def test_grips_hold_the_faces_and_stiffen_the_test():
     assert energy["sliding"] < energy["fixed-base"] < energy["clamped"]
     assert force["sliding"] < force["fixed-base"] < force["clamped"]
     # holding the face nodes' rotations as well: zero rotations there, more energy still
-    test = TensileTest(net, TensileOptions(grips="clamped", hold_face_rotations=True, strains=[0.05],
+    test = TensileTest(net, TensileOptions(grips="clamped", held_rotations="both", strains=[0.05],
                                            probes=ProbeOptions(count=2), fields=False), comm=MPI.COMM_SELF)
     test.continuation.advance_to(0.05)
     theta = test.system.nodal_values()[:, 3:]
@@ -456,12 +456,14 @@ def test_grips_are_physics_for_a_resume_and_checked(tmp_path):
 
     t = TensileTest(net, TensileOptions(**base), comm=MPI.COMM_SELF)
     old = t.options.as_dict()
-    del old["grips"], old["hold_face_rotations"], old["descent"]
+    del old["grips"], old["held_rotations"], old["descent"]
     data = json.dumps({"options": old, "nodes": net.num_nodes, "elements": net.num_elements,
                        "coords": hashlib.sha256(net.nodes.tobytes()).hexdigest()}, sort_keys=True)
     assert t._fingerprint() == hashlib.sha256(data.encode()).hexdigest()[:16]
     with pytest.raises(InputError, match="grips"):
         TensileTest(net, TensileOptions(grips="glued", **base), comm=MPI.COMM_SELF)
+    with pytest.raises(InputError, match="held_rotations"):
+        TensileTest(net, TensileOptions(held_rotations="top", **base), comm=MPI.COMM_SELF)
 
 
 def test_boundary_sensitivity_table(tmp_path, capsys):

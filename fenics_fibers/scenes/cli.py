@@ -87,8 +87,8 @@ def _stretch_command(sub: argparse._SubParsersAction) -> None:
                    help="how the base and loaded faces are held across the axis: sliding (free in their planes, "
                         "default), fixed-base (base face: all translations zero), clamped (both faces held "
                         "across the axis)")
-    p.add_argument("--hold-face-rotations", action="store_true",
-                   help="also hold the nodal rotations of the base and the loaded face (default: free)")
+    p.add_argument("--held-rotations", choices=("none", "base", "both"), default="none",
+                   help="faces whose nodal rotations are held: none (default), base, or both (base and loaded face)")
     p.add_argument("--max-strain", type=nonzero(), default=0.63,
                    help="maximum strain (default 0.63; negative: compression)")
     p.add_argument("--record-every", type=positive(), default=0.025, help="strain between records (default 0.025)")
@@ -123,7 +123,7 @@ def _stretch(args: argparse.Namespace) -> int:
     methods = tuple(m.strip() for m in args.probe_method.split(",") if m.strip())
     probes = ProbeOptions(count=args.probes if nodes is None else len(nodes), nodes=nodes, methods=methods,
                           displacement=args.probe_displacement)
-    opts = TensileOptions(axis=args.axis, grips=args.grips, hold_face_rotations=args.hold_face_rotations, max_strain=args.max_strain, record_every=args.record_every, model=args.model,
+    opts = TensileOptions(axis=args.axis, grips=args.grips, held_rotations=args.held_rotations, max_strain=args.max_strain, record_every=args.record_every, model=args.model,
                           element=args.element, E=args.E, nu=args.nu, radius=radius_from_args(args), probes=probes,
                           fields=not args.no_fields, newton=newton_from_args(args),
                           descent=descent_from_args(args))

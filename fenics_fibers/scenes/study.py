@@ -19,7 +19,7 @@ Example (the seed's grid, see ``benchmarks/study_paper.toml``)::
     record_every = 0.025
     checkpoint_every = 600        # s of wall time between checkpoints inside a record interval
     grips = "sliding"             # or fixed-base, clamped (fenics_fibers.scenes.tensile)
-    hold_face_rotations = false   # true: the bottom and top nodes' rotations held too
+    held_rotations = "none"       # or base, both: faces whose nodal rotations are held
 
     [solver]                      # optional: Newton and continuation keys, and the descent
     descent = "inertia"           # inertia (default), lm or qn (docs/solver.md)
@@ -79,7 +79,7 @@ class Study:
     fields: bool = True
     checkpoint_every: float = 600.0
     grips: str = "sliding"
-    hold_face_rotations: bool = False
+    held_rotations: str = "none"
     network: dict[str, Any] = field(default_factory=dict)
     solver: dict[str, Any] = field(default_factory=dict)
     source: str | None = None
@@ -92,7 +92,7 @@ class Study:
 _STUDY_KEYS = {"preset": str, "z": list, "diameter": list, "seeds": list, "probes": list, "max_strain": float,
                "record_every": float, "model": str, "element": str, "probe_method": list, "fields": bool,
                "checkpoint_every": float, "grips": str,
-               "hold_face_rotations": bool}
+               "held_rotations": str}
 _NETWORK_KEYS = {"cells": int, "cell_size": float, "jitter": float, "min_fiber_length": float,
                  "elements_per_fiber": int}
 _SOLVER_KEYS = {"rtol": float, "max_rotation_step": float, "initial_step": float, "min_step": float,
@@ -119,10 +119,13 @@ def parse_study(data: dict[str, Any], source: object = None) -> Study:
     if study.checkpoint_every < 0:
         raise SceneError("expected seconds >= 0 (0: after every accepted step)", file=file,
                          field="study.checkpoint_every", value=study.checkpoint_every)
-    from fenics_fibers.scenes.tensile import GRIPS
+    from fenics_fibers.scenes.tensile import GRIPS, HELD_ROTATIONS
 
     if study.grips not in GRIPS:
         raise SceneError(f"expected one of {', '.join(GRIPS)}", file=file, field="study.grips", value=study.grips)
+    if study.held_rotations not in HELD_ROTATIONS:
+        raise SceneError(f"expected one of {', '.join(HELD_ROTATIONS)}", file=file, field="study.held_rotations",
+                         value=study.held_rotations)
     if len(study.probes) == 1:
         study.probes = study.probes * len(study.z)
     if len(study.probes) != len(study.z):
@@ -172,7 +175,7 @@ def _run_one(study: Study, run: StudyRun, out: Path, log) -> dict:  # noqa: ANN0
         (out / "networks").mkdir(parents=True, exist_ok=True)
         write_msh(net, netfile)
     newton, cont, descent = solver_from_table(study.solver, study.source)
-    opts = TensileOptions(grips=study.grips, hold_face_rotations=study.hold_face_rotations,
+    opts = TensileOptions(grips=study.grips, held_rotations=study.held_rotations,
                           max_strain=study.max_strain, record_every=study.record_every, model=study.model,
                           element=study.element, radius=run.diameter / 2,
                           probes=ProbeOptions(count=run.probes, methods=tuple(study.probe_method)),

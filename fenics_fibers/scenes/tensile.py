@@ -14,8 +14,8 @@ other grips hold the faces laterally, as glued plates would (the seed says only 
 nodes at the bottom of the network were fixed, whereas the nodes at the top were pulled
 upwards"): ``"fixed-base"`` holds all three translations of the bottom face (the top face
 moves along y only), ``"clamped"`` also holds the top face's x and z translations. Nodal
-rotations stay free unless ``hold_face_rotations``, which holds the rotations of the
-nodes on the bottom and the top face (Abaqus' ENCASTRE on a fixed face).
+rotations stay free unless ``held_rotations`` is ``"base"`` (the bottom face's nodal
+rotations held as well: Abaqus' ENCASTRE on a fixed face) or ``"both"`` (the top face's too).
 
 At every recorded strain (default every 2.5 %, the solver chooses its own steps in
 between) the test records the nominal stress :math:`\sigma = F_y / (L_x L_z)`, the
@@ -65,6 +65,8 @@ AXES = {"x": (0, "x0", "x1"), "y": (1, "bottom", "top"), "z": (2, "z0", "z1")}
 
 #: how the base and loaded faces are held (module docstring)
 GRIPS = ("sliding", "fixed-base", "clamped")
+#: faces whose nodal rotations are held
+HELD_ROTATIONS = ("none", "base", "both")
 
 GLOBAL_COLUMNS = [
     "strain", "stress_MPa", "force_uN", "modulus_MPa", "modulus_fd_MPa", "U_stretch", "U_bend", "U_torsion",
@@ -112,8 +114,8 @@ class TensileOptions:
         grips: How the two loaded faces are held across the axis: ``sliding`` (free in
             their planes, the default), ``fixed-base`` (the base face's translations all
             zero) or ``clamped`` (both faces held across the axis).
-        hold_face_rotations: Also hold the nodal rotations of the base and the loaded
-            face at zero (default False: free).
+        held_rotations: Faces whose nodal rotations are held at zero: ``none`` (the
+            default), ``base`` or ``both`` (base and loaded face).
         max_strain: Largest nominal strain (seed: 0.63, 60 um on 95 um); negative for a
             compression test.
         record_every: Strain between records (seed: 0.025).
@@ -138,7 +140,7 @@ class TensileOptions:
 
     axis: str = "y"
     grips: str = "sliding"
-    hold_face_rotations: bool = False
+    held_rotations: str = "none"
     max_strain: float = 0.63
     record_every: float = 0.025
     strains: list[float] | None = None
@@ -162,6 +164,9 @@ class TensileOptions:
             raise InputError("loading axis must be x, y or z", field="axis", value=self.axis)
         if self.grips not in GRIPS:
             raise InputError(f"grips must be one of {', '.join(GRIPS)}", field="grips", value=self.grips)
+        if self.held_rotations not in HELD_ROTATIONS:
+            raise InputError(f"held_rotations must be one of {', '.join(HELD_ROTATIONS)}", field="held_rotations",
+                             value=self.held_rotations)
         if self.strains is None:
             sign = -1.0 if self.max_strain < 0 else 1.0
             return [sign * v + 0.0 for v in record_strains(abs(self.max_strain), self.record_every)]
@@ -319,8 +324,8 @@ class TensileTest:
         With ``grips`` other than ``sliding`` the base face is held in all three
         translations instead, and there are no pins.
         """
-        held = ([Constraint(f, ["rx", "ry", "rz"]) for f in (self.base, self.loaded)]
-                if self.options.hold_face_rotations else [])
+        faces = {"none": (), "base": (self.base,), "both": (self.base, self.loaded)}[self.options.held_rotations]
+        held = [Constraint(f, ["rx", "ry", "rz"]) for f in faces]
         if self.options.grips != "sliding":
             self.pins = ()
             return [Constraint(self.base, ["ux", "uy", "uz"])] + held
@@ -422,8 +427,8 @@ class TensileTest:
         # likewise the grips, which were always sliding before they were an option
         if opts.get("grips") == "sliding":
             opts.pop("grips")
-        if opts.get("hold_face_rotations") is False:
-            opts.pop("hold_face_rotations")
+        if opts.get("held_rotations") == "none":
+            opts.pop("held_rotations")
         if not schedule:
             # the schedule may grow, and the solver strategy may change, on a resume (a
             # stuck run can continue with other solver settings); the physics may not
