@@ -123,7 +123,8 @@ def _stretch(args: argparse.Namespace) -> int:
     methods = tuple(m.strip() for m in args.probe_method.split(",") if m.strip())
     probes = ProbeOptions(count=args.probes if nodes is None else len(nodes), nodes=nodes, methods=methods,
                           displacement=args.probe_displacement)
-    opts = TensileOptions(axis=args.axis, grips=args.grips, held_rotations=args.held_rotations, max_strain=args.max_strain, record_every=args.record_every, model=args.model,
+    opts = TensileOptions(axis=args.axis, grips=args.grips, held_rotations=args.held_rotations,
+                          max_strain=args.max_strain, record_every=args.record_every, model=args.model,
                           element=args.element, E=args.E, nu=args.nu, radius=radius_from_args(args), probes=probes,
                           fields=not args.no_fields, newton=newton_from_args(args),
                           descent=descent_from_args(args))

@@ -91,8 +91,7 @@ class Study:
 
 _STUDY_KEYS = {"preset": str, "z": list, "diameter": list, "seeds": list, "probes": list, "max_strain": float,
                "record_every": float, "model": str, "element": str, "probe_method": list, "fields": bool,
-               "checkpoint_every": float, "grips": str,
-               "held_rotations": str}
+               "checkpoint_every": float, "grips": str, "held_rotations": str}
 _NETWORK_KEYS = {"cells": int, "cell_size": float, "jitter": float, "min_fiber_length": float,
                  "elements_per_fiber": int}
 _SOLVER_KEYS = {"rtol": float, "max_rotation_step": float, "initial_step": float, "min_step": float,
