@@ -102,23 +102,26 @@ def markdown(rows: list[dict]) -> str:
     return out.getvalue()
 
 
-def plot(curves: dict[str, list[dict]], path: Path) -> None:
-    """Us/Ub and K/K(0) against strain, one line per run."""
+def plot(curves: dict[str, tuple[str, list[dict]]], path: Path) -> None:
+    """Us/Ub and K/K(0) against strain, one line per run (solid: sliding grips, dashed:
+    fixed base, dotted: clamped)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, (a, b) = plt.subplots(1, 2, figsize=(10, 4))
-    for name, rows in curves.items():
+    fig, (a, b) = plt.subplots(1, 2, figsize=(11, 4.5))
+    colours = plt.get_cmap("tab20")
+    for i, (name, (grips, rows)) in enumerate(curves.items()):
+        style = {"color": colours(i % 20), "ls": {"sliding": "-", "fixed-base": "--"}.get(grips, ":"), "label": name}
         e = [float(r["strain"]) for r in rows[1:]]
-        a.semilogy(e, [float(r["Us_over_Ub"]) for r in rows[1:]], label=name)
+        a.semilogy(e, [float(r["Us_over_Ub"]) for r in rows[1:]], **style)
         k0 = float(rows[0]["modulus_MPa"])
-        b.semilogy([float(r["strain"]) for r in rows], [float(r["modulus_MPa"]) / k0 for r in rows], label=name)
+        b.semilogy([float(r["strain"]) for r in rows], [float(r["modulus_MPa"]) / k0 for r in rows], **style)
     a.axhline(1.0, color="r", lw=0.8)
     a.set(xlabel="strain", ylabel="Us / Ub")
     b.set(xlabel="strain", ylabel="K / K(0)")
-    a.legend(fontsize=7)
+    a.legend(fontsize=6.5)
     fig.tight_layout()
     fig.savefig(path, dpi=130)
     plt.close(fig)
@@ -135,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
         for run in args.runs:
             row, rows = run_row(run)
             table.append(row)
-            curves[run.name] = rows
+            curves[run.name] = (row["grips"], rows)
     except InputError as exc:
         print(f"boundary_sensitivity: {exc}", file=sys.stderr)
         return 2
