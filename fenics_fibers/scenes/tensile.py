@@ -424,11 +424,11 @@ class TensileTest:
         # the descent method is solver strategy, and checkpoints written before it was an
         # option must keep their fingerprints
         opts.pop("descent", None)
-        # likewise the grips, which were always sliding before they were an option
-        if opts.get("grips") == "sliding":
-            opts.pop("grips")
-        if opts.get("held_rotations") == "none":
-            opts.pop("held_rotations")
+        # likewise the boundary options at their defaults, which were the only behaviour
+        # before they were options
+        for key, default in (("grips", "sliding"), ("held_rotations", "none")):
+            if opts.get(key) == default:
+                opts.pop(key)
         if not schedule:
             # the schedule may grow, and the solver strategy may change, on a resume (a
             # stuck run can continue with other solver settings); the physics may not
