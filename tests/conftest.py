@@ -13,6 +13,21 @@ import pytest  # noqa: E402
 from fenics_fibers.network import LatticeParameters, Network, faces_from_box, generate_network  # noqa: E402
 
 
+def load_benchmark(name: str, alias: str | None = None):  # noqa: ANN201
+    """Import ``benchmarks/<name>.py`` as a module (registered in ``sys.modules`` as
+    ``alias``, default ``fenics_fibers_<name>``, so that its dataclasses work)."""
+    import importlib.util
+    import sys
+    from pathlib import Path
+
+    spec = importlib.util.spec_from_file_location(
+        alias or f"fenics_fibers_{name}", Path(__file__).resolve().parents[1] / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module
+
+
 @pytest.fixture(scope="session")
 def tiny_network() -> Network:
     """A 3^3-cell network, z = 3.7 (a few hundred nodes)."""

@@ -9,14 +9,13 @@ inverted state past its limit load, which the arc-length method reaches independ
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
+
+from conftest import load_benchmark
 
 from fenics_fibers._mpi import MPI
 from fenics_fibers.problem import Constraint, NodalLoad, StaticProblem
@@ -24,11 +23,7 @@ from fenics_fibers.solver.continuation import Continuation, ContinuationOptions
 from fenics_fibers.solver.minimize import DescentOptions, energy_descent, negative_eigenvalue_count
 from fenics_fibers.solver.newton import NewtonOptions
 
-_PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "hard_cases.py"
-_spec = importlib.util.spec_from_file_location("fenics_fibers_hard_cases_d", _PATH)
-H = importlib.util.module_from_spec(_spec)
-sys.modules[_spec.name] = H
-_spec.loader.exec_module(H)
+H = load_benchmark("hard_cases", "fenics_fibers_hard_cases_d")
 
 SELF = MPI.COMM_SELF
 

@@ -11,22 +11,17 @@ test compares 2 ranks with the serial run inside the test.
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
 
+from conftest import load_benchmark
+
 from fenics_fibers._mpi import MPI
 from fenics_fibers.errors import ConvergenceError, InputError
 
-_PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "hard_cases.py"
-_spec = importlib.util.spec_from_file_location("fenics_fibers_hard_cases", _PATH)
-H = importlib.util.module_from_spec(_spec)
-sys.modules[_spec.name] = H
-_spec.loader.exec_module(H)
+H = load_benchmark("hard_cases", "fenics_fibers_hard_cases")
 
 SELF = MPI.COMM_SELF
 

@@ -9,7 +9,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -468,12 +467,9 @@ def test_grips_are_physics_for_a_resume_and_checked(tmp_path):
 
 def test_boundary_sensitivity_table(tmp_path, capsys):
     """benchmarks/boundary_sensitivity.py tables finished runs and refuses unfinished ones."""
-    import importlib.util
+    from conftest import load_benchmark
 
-    path = Path(__file__).resolve().parents[1] / "benchmarks" / "boundary_sensitivity.py"
-    spec = importlib.util.spec_from_file_location("fenics_fibers_boundary_sensitivity", path)
-    bs = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(bs)
+    bs = load_benchmark("boundary_sensitivity")
     net = small_network(cells=3)
     for grips in ("sliding", "clamped"):
         TensileTest(net, TensileOptions(grips=grips, strains=[0.05, 0.1], probes=ProbeOptions(count=0), fields=False),
