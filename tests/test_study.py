@@ -112,3 +112,79 @@ def test_report_only_tables_the_completed_runs_and_runs_nothing(tmp_path, capsys
     assert {r["run"] for r in read_csv(out / "summary" / "global.csv")} == {"z3.7_d0.2_s1"}
     # a folder without runs is an input error, not an empty report
     assert main(["study", str(full), "--out", str(tmp_path / "empty"), "--report-only"]) == 2
+
+
+@pytest.mark.parametrize("n_runs,size,expected", [
+    (12, 2, [(2, 0), (2, 1)]),            # more runs than ranks: one rank per run
+    (1, 2, [(1, 0), (1, 0)]),             # one run left: both ranks solve it
+    (2, 3, [(2, 0), (2, 1), (2, 0)]),     # groups of 2 and 1 ranks
+    (0, 2, [(1, 0), (1, 0)]),             # nothing to do: one (idle) group
+])
+def test_rank_groups(n_runs, size, expected):
+    from fenics_fibers.scenes.study import rank_groups
+
+    assert [rank_groups(n_runs, size, r) for r in range(size)] == expected
+
+
+def _group_study(comm, tmp_path_factory, diameters):
+    from fenics_fibers._mpi import MPI
+
+    study = Study(preset="tiny", z=[3.7], diameter=diameters, seeds=[1], probes=[2], max_strain=0.1,
+                  record_every=0.05, fields=False)
+    root = comm.bcast(str(tmp_path_factory.mktemp("groups")) if comm.rank == 0 else None)
+    status = run_study(study, root + "/par", comm=comm, quiet=True)
+    serial = run_study(study, root + f"/ser{comm.rank}", comm=MPI.COMM_SELF, quiet=True)
+    return root, status, serial
+
+
+def _same_tables(a, b):
+    for name in ("global.csv", "probe_summary.csv"):
+        ra, rb = read_csv(f"{a}/{name}"), read_csv(f"{b}/{name}")
+        assert len(ra) == len(rb) > 0
+        for x, y in zip(ra, rb):
+            for key in x:
+                if key == "wall_time_s":
+                    continue
+                try:
+                    u, v = float(x[key]), float(y[key])
+                except ValueError:  # a flag or a name
+                    assert x[key] == y[key], (name, key)
+                else:
+                    assert u == pytest.approx(v, rel=1e-8, abs=1e-14, nan_ok=True), (name, key)
+
+
+@pytest.mark.mpi(min_size=2)
+def test_one_run_on_two_ranks_solves_it_in_parallel(tmp_path_factory):
+    """Fewer runs than ranks: the run is solved on both ranks, and its tables equal the serial run's."""
+    from fenics_fibers._mpi import MPI
+
+    comm = MPI.COMM_WORLD
+    root, status, serial = _group_study(comm, tmp_path_factory, [0.3])
+    comm.Barrier()
+    if comm.rank == 0:
+        assert [s["status"] for s in status] == ["complete"]
+        meta = json.loads(open(root + "/par/runs/z3.7_d0.3_s1/meta.json").read())
+        assert meta["status"] == "complete" and meta["ranks"] == comm.size
+        _same_tables(root + "/par/runs/z3.7_d0.3_s1", root + "/ser0/runs/z3.7_d0.3_s1")
+    else:
+        assert status == []  # the group's first rank reports the run
+
+
+@pytest.mark.mpi(min_size=3)
+def test_study_groups_three_ranks(tmp_path_factory):
+    """Two runs on three ranks: groups of 2 and 1 ranks; both runs equal the serial ones."""
+    from fenics_fibers._mpi import MPI
+
+    comm = MPI.COMM_WORLD
+    if comm.size != 3:
+        pytest.skip("written for exactly 3 ranks")
+    root, status, serial = _group_study(comm, tmp_path_factory, [0.2, 0.3])
+    comm.Barrier()
+    if comm.rank == 0:
+        assert sorted(s["run"] for s in status) == ["z3.7_d0.2_s1", "z3.7_d0.3_s1"]
+        assert all(s["status"] == "complete" for s in status)
+        ranks = {d: json.loads(open(f"{root}/par/runs/z3.7_d{d}_s1/meta.json").read())["ranks"]
+                 for d in ("0.2", "0.3")}
+        assert ranks == {"0.2": 2, "0.3": 1}
+        for d in ("0.2", "0.3"):
+            _same_tables(f"{root}/par/runs/z3.7_d{d}_s1", f"{root}/ser0/runs/z3.7_d{d}_s1")

@@ -170,7 +170,8 @@ def _solve(args: argparse.Namespace) -> int:
 def _study_command(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("study", help="run a parameter study (z x diameter x seeds), resumable",
                        description="Run every (z, diameter, seed) tensile test of a study file, spread over the "
-                       "MPI ranks; completed runs are skipped and interrupted ones resume. Then write summary "
+                       "MPI ranks (one rank per run, or with fewer runs left than ranks a group of ranks "
+                       "per run); completed runs are skipped and interrupted ones resume. Then write summary "
                        "tables and figures.")
     p.add_argument("study", help="study file (.toml)")
     p.add_argument("--out", required=True, help="output folder")

@@ -1,9 +1,11 @@
 """The seed's parameter study: networks x fiber diameters x seeds, each a tensile test.
 
 A study file (TOML) gives the grid; every run is an independent ``stretch`` into
-``DIR/runs/<name>/`` on one process, and runs are spread over the MPI ranks (run i on
-rank i mod size). Runs already complete are skipped and interrupted ones resume from
-their checkpoints, so ``fenics-fibers study STUDY.toml --out DIR`` can simply be started
+``DIR/runs/<name>/``. The runs still to do are spread over the MPI ranks: with more runs
+than ranks each rank does runs i, i + size, ... alone; with fewer runs than ranks the ranks
+are split into one group per run (sizes differing by at most one), and each run is solved
+in parallel on its group. Runs already complete are skipped and interrupted ones resume from
+their checkpoints (a checkpoint resumes on any number of ranks), so ``fenics-fibers study STUDY.toml --out DIR`` can simply be started
 again after a crash. When every run is done, rank 0 gathers the tidy tables of
 :mod:`fenics_fibers.analysis.study` into ``DIR/summary/``.
 
@@ -39,7 +41,7 @@ from typing import Any
 from fenics_fibers.errors import SceneError
 from fenics_fibers.scenes.schema import DESCENT_KEYS, Checker, read_toml, solver_from_table
 
-__all__ = ["StudyRun", "Study", "load_study", "parse_study", "run_study"]
+__all__ = ["StudyRun", "Study", "load_study", "parse_study", "rank_groups", "run_study"]
 
 
 @dataclass
@@ -147,41 +149,52 @@ def load_study(path: str | os.PathLike) -> Study:
     return parse_study(read_toml(path), path)
 
 
-def _run_one(study: Study, run: StudyRun, out: Path, log) -> dict:  # noqa: ANN001
-    """Generate (or reuse) the network and stretch it; returns a status dict."""
+def _is_complete(out: Path, run: StudyRun) -> bool:
+    """Whether the run's folder holds a completed run (its meta.json says so)."""
     import json
 
-    from fenics_fibers._mpi import MPI
+    meta_path = out / "runs" / run.name / "meta.json"
+    try:
+        return json.loads(meta_path.read_text()).get("status") == "complete"
+    except (FileNotFoundError, json.JSONDecodeError):
+        return False
+
+
+def _network(study: Study, run: StudyRun, out: Path, comm: Any):  # noqa: ANN202
+    """The run's network: read from ``DIR/networks/`` or generated there (by the group's first
+    rank; the others read it after a barrier, so every rank holds the same bytes)."""
     from fenics_fibers.io.msh import read_msh, write_msh
     from fenics_fibers.network import LatticeParameters, generate_network, preset
-    from fenics_fibers.scenes.probes import ProbeOptions
-    from fenics_fibers.scenes.tensile import TensileOptions, TensileTest
 
-    folder = out / "runs" / run.name
-    meta_path = folder / "meta.json"
-    if meta_path.exists():
-        try:
-            if json.loads(meta_path.read_text()).get("status") == "complete":
-                return {"run": run.name, "status": "complete (skipped)", "time": 0.0}
-        except json.JSONDecodeError:
-            pass
     netfile = out / "networks" / run.network_name
-    if netfile.exists():
-        net = read_msh(netfile)
-    else:
+    if comm.rank == 0 and not netfile.exists():
         params = {**preset(study.preset), **study.network}
         net = generate_network(LatticeParameters(z=run.z, seed=run.seed, **params))
         (out / "networks").mkdir(parents=True, exist_ok=True)
         write_msh(net, netfile)
+    comm.Barrier()
+    return read_msh(netfile), netfile
+
+
+def _run_one(study: Study, run: StudyRun, out: Path, log, comm: Any) -> dict:  # noqa: ANN001
+    """Generate (or reuse) the network and stretch it on ``comm`` (the run's group of ranks);
+    returns a status dict."""
+    from fenics_fibers.scenes.probes import ProbeOptions
+    from fenics_fibers.scenes.tensile import TensileOptions, TensileTest
+
+    folder = out / "runs" / run.name
+    if _is_complete(out, run):
+        return {"run": run.name, "status": "complete (skipped)", "time": 0.0}
+    net, netfile = _network(study, run, out, comm)
     newton, cont, descent = solver_from_table(study.solver, study.source)
     opts = TensileOptions(grips=study.grips, held_rotations=study.held_rotations,
                           max_strain=study.max_strain, record_every=study.record_every, model=study.model,
                           element=study.element, radius=run.diameter / 2,
                           probes=ProbeOptions(count=run.probes, methods=tuple(study.probe_method)),
                           fields=study.fields, newton=newton, continuation=cont, descent=descent)
-    resume = (folder / "checkpoint.npz").exists()
+    resume = comm.bcast((folder / "checkpoint.npz").exists() if comm.rank == 0 else None, root=0)
     t0 = time.perf_counter()
-    test = TensileTest(net, opts, comm=MPI.COMM_SELF, source=str(netfile))
+    test = TensileTest(net, opts, comm=comm, source=str(netfile))
     last = [0.0, time.perf_counter()]
 
     def progress(lam: float, counters: dict) -> None:
@@ -190,7 +203,7 @@ def _run_one(study: Study, run: StudyRun, out: Path, log) -> dict:  # noqa: ANN0
         if lam - last[0] >= 0.05 or lam >= study.max_strain - 1e-12 or now - last[1] >= 600.0:
             last[0], last[1] = lam, now
             log(f"{run.name}: strain {lam:.4f}, steps {counters['steps']}, fallbacks {counters['fallbacks']}, "
-                f"{now - t0:.0f} s")
+                f"{now - t0:.0f} s")  # rank 0 of the group only (log is silent elsewhere)
 
     try:
         test.run(folder, resume=resume, progress=progress, checkpoint_every=study.checkpoint_every)
@@ -200,14 +213,38 @@ def _run_one(study: Study, run: StudyRun, out: Path, log) -> dict:  # noqa: ANN0
             "time": time.perf_counter() - t0}
 
 
-def run_study(study: Study, out_dir: str | os.PathLike, comm: Any = None, quiet: bool = False) -> list[dict]:
-    """Run every run of a study (spread over the ranks), then write the summary.
+def rank_groups(n_runs: int, size: int, rank: int) -> tuple[int, int]:
+    """How a study spreads ``n_runs`` runs over ``size`` ranks.
+
+    Args:
+        n_runs: Runs still to do.
+        size: Ranks of the study's communicator.
+        rank: This rank.
 
     Returns:
-        Status rows of the runs done on this rank (all runs on rank 0 after gathering).
+        ``(groups, color)``: the number of rank groups, ``min(size, n_runs)`` (at least 1),
+        and this rank's group; group ``c`` does runs ``c, c + groups, ...``, each solved
+        on all of its ranks.
+    """
+    groups = max(1, min(size, n_runs))
+    return groups, rank % groups
+
+
+def run_study(study: Study, out_dir: str | os.PathLike, comm: Any = None, quiet: bool = False) -> list[dict]:
+    """Run every run of a study (spread over the ranks, see :func:`rank_groups`), then write
+    the summary.
+
+    Returns:
+        Status rows of the runs done by this rank's group (all runs on rank 0 after
+        gathering; completed runs are skipped and reported so).
     """
     from fenics_fibers._mpi import MPI
     from fenics_fibers.io.atomic import ensure_dir
+
+    # PETSc's initialisation and its event log start collectively on COMM_WORLD: every rank
+    # imports the solver before the groups part (a rank that first did it inside a run would
+    # wait for ranks that never do)
+    import fenics_fibers.solver.newton  # noqa: F401
 
     comm = comm or MPI.COMM_WORLD
     out = Path(out_dir)
@@ -215,22 +252,34 @@ def run_study(study: Study, out_dir: str | os.PathLike, comm: Any = None, quiet:
         ensure_dir(out, field="--out")
     comm.Barrier()
     runs = study.runs()
-    mine = [r for i, r in enumerate(runs) if i % comm.size == comm.rank]
+    # rank 0 decides what is left to do, so that every rank agrees on the groups
+    done = comm.bcast([_is_complete(out, r) for r in runs] if comm.rank == 0 else None, root=0)
+    todo = [r for r, d in zip(runs, done) if not d]
+    groups, color = rank_groups(len(todo), comm.size, comm.rank)
+    group = comm.Split(color, comm.rank)
+    mine = [r for i, r in enumerate(todo) if i % groups == color]
+
+    members = [r for r in range(comm.size) if r % groups == color]
+    label = f"rank {comm.rank}" if len(members) == 1 else "ranks " + ",".join(map(str, members))
 
     def log(msg: str) -> None:
-        if not quiet:
-            print(f"[rank {comm.rank}] {msg}", flush=True)
+        if not quiet and group.rank == 0:
+            print(f"[{label}] {msg}", flush=True)
 
-    status = []
+    status = [{"run": r.name, "status": "complete (skipped)", "time": 0.0}
+              for r, d in zip(runs, done) if d and comm.rank == 0]
     error = None
     for run in mine:
         try:
-            status.append(_run_one(study, run, out, log))
+            status.append(_run_one(study, run, out, log, group))
             log(f"{run.name}: {status[-1]['status']} ({status[-1]['time']:.0f} s)")
         except Exception as exc:  # keep the other runs going; report at the end
             status.append({"run": run.name, "status": f"failed: {exc}", "time": 0.0})
             log(f"{run.name}: FAILED: {exc}")
             error = error or exc
+    if group.rank != 0:
+        status = []  # one status row per run: the group's first rank reports it
+    group.Free()
     all_status = comm.gather(status, root=0)
     errors = comm.allgather(error is not None)
     if comm.rank == 0:

@@ -30,6 +30,11 @@ from fenics_fibers.problem import StaticProblem
 
 from petsc4py import PETSc  # noqa: E402
 
+# PETSc's event log (for the factorisation count) starts collectively on COMM_WORLD: at
+# import, when every rank imports this module, and not inside a run on a group of ranks
+if not PETSc.Log.isActive():
+    PETSc.Log.begin()
+
 __all__ = ["NewtonOptions", "NewtonResult", "NewtonSolver", "configure_direct_solver", "petsc_garbage_cleanup",
            "prefixed_ksp", "unique_prefix"]
 
@@ -93,8 +98,6 @@ class NewtonResult:
 
 def factorization_count() -> int:
     """Numeric LU/Cholesky factorisations done so far in this process (PETSc log events)."""
-    if not PETSc.Log.isActive():
-        PETSc.Log.begin()
     return sum(int(PETSc.Log.Event(name).getPerfInfo()["count"])
                for name in ("MatLUFactorNum", "MatCholFctrNum"))
 
