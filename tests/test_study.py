@@ -188,3 +188,20 @@ def test_study_groups_three_ranks(tmp_path_factory):
         assert ranks == {"0.2": 2, "0.3": 1}
         for d in ("0.2", "0.3"):
             _same_tables(f"{root}/par/runs/z3.7_d{d}_s1", f"{root}/ser0/runs/z3.7_d{d}_s1")
+
+
+@pytest.mark.parametrize("groups", [1, 2, 3, 5, 12])
+def test_assign_runs_partitions_and_spreads_the_thin_fibers(groups):
+    from fenics_fibers.scenes.study import assign_runs
+
+    runs = Study().runs()  # the seed's grid: 12 runs, 4 of them with D = 100 nm
+    parts = assign_runs(runs, groups)
+    assert len(parts) == groups
+    assert sorted(r.name for p in parts for r in p) == sorted(r.name for r in runs)  # each run once
+    thin = [sum(r.diameter == 0.1 for r in p) for p in parts]
+    assert max(thin) - min(thin) <= 1  # the four D 100 nm runs spread out
+    assert max(thin) == -(-4 // groups)
+    assert assign_runs(runs, groups) == parts  # deterministic (every rank computes the same)
+    # the old round-robin (run i on group i mod groups) put all four on one group of 3
+    if groups == 3:
+        assert [sum(r.diameter == 0.1 for r in runs[c::3]) for c in range(3)] == [4, 0, 0]

@@ -2,9 +2,9 @@
 
 A study file (TOML) gives the grid; every run is an independent ``stretch`` into
 ``DIR/runs/<name>/``. The runs still to do are spread over the MPI ranks: with more runs
-than ranks each rank does runs i, i + size, ... alone; with fewer runs than ranks the ranks
-are split into one group per run (sizes differing by at most one), and each run is solved
-in parallel on its group. Runs already complete are skipped and interrupted ones resume from
+than ranks each rank does its share alone (the costliest runs, thin fibers, spread first;
+:func:`assign_runs`); with fewer runs than ranks the ranks are split into one group per run
+(sizes differing by at most one), and each run is solved in parallel on its group. Runs already complete are skipped and interrupted ones resume from
 their checkpoints (a checkpoint resumes on any number of ranks), so ``fenics-fibers study STUDY.toml --out DIR`` can simply be started
 again after a crash. When every run is done, rank 0 gathers the tidy tables of
 :mod:`fenics_fibers.analysis.study` into ``DIR/summary/``.
@@ -41,7 +41,8 @@ from typing import Any
 from fenics_fibers.errors import SceneError
 from fenics_fibers.scenes.schema import DESCENT_KEYS, Checker, read_toml, solver_from_table
 
-__all__ = ["StudyRun", "Study", "load_study", "parse_study", "rank_groups", "run_study"]
+__all__ = ["StudyRun", "Study", "load_study", "parse_study", "rank_groups", "estimated_cost", "assign_runs",
+           "run_study"]
 
 
 @dataclass
@@ -223,11 +224,45 @@ def rank_groups(n_runs: int, size: int, rank: int) -> tuple[int, int]:
 
     Returns:
         ``(groups, color)``: the number of rank groups, ``min(size, n_runs)`` (at least 1),
-        and this rank's group; group ``c`` does runs ``c, c + groups, ...``, each solved
-        on all of its ranks.
+        and this rank's group (``rank mod groups``); :func:`assign_runs` gives each group
+        its runs, each solved on all of the group's ranks.
     """
     groups = max(1, min(size, n_runs))
     return groups, rank % groups
+
+
+def estimated_cost(run: StudyRun) -> float:
+    """A rough relative cost of a run, for spreading runs over rank groups: thin fibers and
+    high connectivity cost the most (their snap cascades; BENCHMARKS.md section 1 measured
+    0-60 % stretches from ~900 s for z 3.7, D 500 nm to tens of hours for z 5.0, D 100 nm).
+
+    Returns:
+        ``(0.1 um / D)^1.5 (z / 3.7)^4`` (dimensionless; only the order matters much).
+    """
+    return (0.1 / run.diameter) ** 1.5 * (run.z / 3.7) ** 4
+
+
+def assign_runs(runs: list[StudyRun], groups: int) -> list[list[StudyRun]]:
+    """Spread runs over ``groups`` rank groups: the costliest first, each to the group with
+    the least estimated work so far (longest processing time first; ties to the lower
+    group), so that the thin-fiber runs do not queue on one group. Deterministic: every
+    rank computes the same assignment.
+
+    Args:
+        runs: Runs still to do.
+        groups: Number of rank groups (>= 1).
+
+    Returns:
+        One list of runs per group, each in the order it is run.
+    """
+    order = sorted(range(len(runs)), key=lambda i: (-estimated_cost(runs[i]), i))
+    load = [0.0] * groups
+    out: list[list[StudyRun]] = [[] for _ in range(groups)]
+    for i in order:
+        g = min(range(groups), key=lambda k: (load[k], k))
+        out[g].append(runs[i])
+        load[g] += estimated_cost(runs[i])
+    return out
 
 
 def run_study(study: Study, out_dir: str | os.PathLike, comm: Any = None, quiet: bool = False) -> list[dict]:
@@ -257,7 +292,7 @@ def run_study(study: Study, out_dir: str | os.PathLike, comm: Any = None, quiet:
     todo = [r for r, d in zip(runs, done) if not d]
     groups, color = rank_groups(len(todo), comm.size, comm.rank)
     group = comm.Split(color, comm.rank)
-    mine = [r for i, r in enumerate(todo) if i % groups == color]
+    mine = assign_runs(todo, groups)[color]
 
     members = [r for r in range(comm.size) if r % groups == color]
     label = f"rank {comm.rank}" if len(members) == 1 else "ranks " + ",".join(map(str, members))
