@@ -161,7 +161,12 @@ def test_one_run_on_two_ranks_solves_it_in_parallel(tmp_path_factory):
     comm = MPI.COMM_WORLD
     root, status, serial = _group_study(comm, tmp_path_factory, [0.3])
     comm.Barrier()
+    # started again with nothing left to do: the run is reported once, as skipped
+    study = Study(preset="tiny", z=[3.7], diameter=[0.3], seeds=[1], probes=[2], max_strain=0.1,
+                  record_every=0.05, fields=False)
+    again = run_study(study, root + "/par", comm=comm, quiet=True)
     if comm.rank == 0:
+        assert [s["status"] for s in again] == ["complete (skipped)"]
         assert [s["status"] for s in status] == ["complete"]
         meta = json.loads(open(root + "/par/runs/z3.7_d0.3_s1/meta.json").read())
         assert meta["status"] == "complete" and meta["ranks"] == comm.size
