@@ -3,10 +3,11 @@
 A study file (TOML) gives the grid; every run is an independent ``stretch`` into
 ``DIR/runs/<name>/``. The runs still to do are spread over the MPI ranks: with more runs
 than ranks each rank does its share alone (the costliest runs, thin fibers, spread first;
-:func:`assign_runs`); with fewer runs than ranks the ranks are split into one group per run
-(sizes differing by at most one), and each run is solved in parallel on its group. Runs already complete are skipped and interrupted ones resume from
-their checkpoints (a checkpoint resumes on any number of ranks), so ``fenics-fibers study STUDY.toml --out DIR`` can simply be started
-again after a crash. When every run is done, rank 0 gathers the tidy tables of
+:func:`assign_runs`); with fewer runs than ranks the ranks are split into one group per
+run (sizes differing by at most one), and each run is solved in parallel on its group.
+Runs already complete are skipped and interrupted ones resume from their checkpoints (a
+checkpoint resumes on any number of ranks), so ``fenics-fibers study STUDY.toml --out DIR``
+can simply be started again after a crash. When every run is done, rank 0 gathers the tidy tables of
 :mod:`fenics_fibers.analysis.study` into ``DIR/summary/``.
 
 Example (the seed's grid, see ``benchmarks/study_paper.toml``)::
