@@ -134,7 +134,7 @@ def _group_study(comm, tmp_path_factory, diameters):
     root = comm.bcast(str(tmp_path_factory.mktemp("groups")) if comm.rank == 0 else None)
     status = run_study(study, root + "/par", comm=comm, quiet=True)
     serial = run_study(study, root + f"/ser{comm.rank}", comm=MPI.COMM_SELF, quiet=True)
-    return root, status, serial
+    return study, root, status, serial
 
 
 def _same_tables(a, b):
@@ -159,11 +159,9 @@ def test_one_run_on_two_ranks_solves_it_in_parallel(tmp_path_factory):
     from fenics_fibers._mpi import MPI
 
     comm = MPI.COMM_WORLD
-    root, status, serial = _group_study(comm, tmp_path_factory, [0.3])
+    study, root, status, serial = _group_study(comm, tmp_path_factory, [0.3])
     comm.Barrier()
     # started again with nothing left to do: the run is reported once, as skipped
-    study = Study(preset="tiny", z=[3.7], diameter=[0.3], seeds=[1], probes=[2], max_strain=0.1,
-                  record_every=0.05, fields=False)
     again = run_study(study, root + "/par", comm=comm, quiet=True)
     if comm.rank == 0:
         assert [s["status"] for s in again] == ["complete (skipped)"]
@@ -183,7 +181,7 @@ def test_study_groups_three_ranks(tmp_path_factory):
     comm = MPI.COMM_WORLD
     if comm.size != 3:
         pytest.skip("written for exactly 3 ranks")
-    root, status, serial = _group_study(comm, tmp_path_factory, [0.2, 0.3])
+    _, root, status, serial = _group_study(comm, tmp_path_factory, [0.2, 0.3])
     comm.Barrier()
     if comm.rank == 0:
         assert sorted(s["run"] for s in status) == ["z3.7_d0.2_s1", "z3.7_d0.3_s1"]

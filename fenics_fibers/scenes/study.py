@@ -180,13 +180,11 @@ def _network(study: Study, run: StudyRun, out: Path, comm: Any):  # noqa: ANN202
 
 def _run_one(study: Study, run: StudyRun, out: Path, log, comm: Any) -> dict:  # noqa: ANN001
     """Generate (or reuse) the network and stretch it on ``comm`` (the run's group of ranks);
-    returns a status dict."""
+    returns a status dict. Completed runs are filtered out before, by :func:`run_study`."""
     from fenics_fibers.scenes.probes import ProbeOptions
     from fenics_fibers.scenes.tensile import TensileOptions, TensileTest
 
     folder = out / "runs" / run.name
-    if _is_complete(out, run):
-        return {"run": run.name, "status": "complete (skipped)", "time": 0.0}
     net, netfile = _network(study, run, out, comm)
     newton, cont, descent = solver_from_table(study.solver, study.source)
     opts = TensileOptions(grips=study.grips, held_rotations=study.held_rotations,
