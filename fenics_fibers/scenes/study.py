@@ -293,7 +293,7 @@ def run_study(study: Study, out_dir: str | os.PathLike, comm: Any = None, quiet:
     group = comm.Split(color, comm.rank)
     mine = assign_runs(todo, groups)[color]
 
-    members = [r for r in range(comm.size) if r % groups == color]
+    members = group.allgather(comm.rank)  # this group's ranks, as the split made it
     label = f"rank {comm.rank}" if len(members) == 1 else "ranks " + ",".join(map(str, members))
 
     def log(msg: str) -> None:
