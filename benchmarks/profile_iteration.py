@@ -30,6 +30,8 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--solver", default="mumps")
     ap.add_argument("--symmetric", action="store_true", help="LDL^T (MUMPS sym = 2) instead of LU")
+    ap.add_argument("--spd", action="store_true",
+                    help="with --symmetric: declare the matrix SPD (MUMPS sym = 1, LDL^T without pivoting)")
     ap.add_argument("--fresh", action="store_true",
                     help="also time a factorisation on a new KSP each time (MUMPS analysis + numerical factorisation)")
     ap.add_argument("--mumps", action="append", default=[], metavar="KEY=VALUE",
@@ -52,6 +54,8 @@ def main() -> None:
         PETSc.Options(prefix)[f"mat_mumps_{key}"] = value
     if args.symmetric:
         p.A.setOption(PETSc.Mat.Option.SYMMETRIC, True)
+        if args.spd:
+            p.A.setOption(PETSc.Mat.Option.SPD, True)
     def new_ksp() -> PETSc.KSP:
         return prefixed_ksp(comm, prefix, p.A)
 
@@ -71,6 +75,9 @@ def main() -> None:
         t = time.perf_counter()
         ksp.solve(p.b, y)
         times["solve"].append(time.perf_counter() - t)
+        if args.symmetric and comm.rank == 0:
+            F = ksp.getPC().getFactorMatrix()
+            print(f"negative pivots {F.getMumpsInfog(12)}, factor entries {F.getMumpsInfog(29)}", flush=True)
         if args.fresh:
             t = time.perf_counter()
             fresh = new_ksp()
@@ -80,7 +87,7 @@ def main() -> None:
     dofs = p.system.V.dofmap.index_map.size_global * p.system.V.dofmap.index_map_bs
     if comm.rank == 0:
         print(f"| preset {args.preset} z {args.z} d {args.diameter} {args.element} | dofs {dofs} | ranks {comm.size} "
-              f"| {'LDL^T' if args.symmetric else 'LU'} {' '.join(args.mumps)} |")
+              f"| {('LDL^T, SPD' if args.spd else 'LDL^T') if args.symmetric else 'LU'} {' '.join(args.mumps)} |")
         print("| part | median (s) | first (s) |")
         print("|---|---|---|")
         for k, v in times.items():
