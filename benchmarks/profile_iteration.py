@@ -37,6 +37,8 @@ def main() -> None:
     ap.add_argument("--mumps", action="append", default=[], metavar="KEY=VALUE",
                     help="extra MUMPS option, e.g. icntl_35=1 (block low-rank) or icntl_7=3; repeatable")
     args = ap.parse_args()
+    if args.spd and not args.symmetric:
+        ap.error("--spd declares the matrix of a symmetric factorisation SPD: add --symmetric")
     comm = MPI.COMM_WORLD
     net = generate_network(LatticeParameters(z=args.z, seed=1, **{**preset(args.preset), "radius": args.diameter / 2}))
     test = TensileTest(net, TensileOptions(strains=[args.strain], element=args.element, probes=ProbeOptions(count=0),
@@ -75,9 +77,11 @@ def main() -> None:
         t = time.perf_counter()
         ksp.solve(p.b, y)
         times["solve"].append(time.perf_counter() - t)
-        if args.symmetric and comm.rank == 0:
+        if args.symmetric and args.solver == "mumps":
             F = ksp.getPC().getFactorMatrix()
-            print(f"negative pivots {F.getMumpsInfog(12)}, factor entries {F.getMumpsInfog(29)}", flush=True)
+            negative, entries = F.getMumpsInfog(12), F.getMumpsInfog(29)  # global counts, on every rank
+            if comm.rank == 0:
+                print(f"negative pivots {negative}, factor entries {entries}", flush=True)
         if args.fresh:
             t = time.perf_counter()
             fresh = new_ksp()
@@ -85,9 +89,10 @@ def main() -> None:
             times["factorization, new KSP"].append(time.perf_counter() - t)
             fresh.destroy()
     dofs = p.system.V.dofmap.index_map.size_global * p.system.V.dofmap.index_map_bs
+    factorisation = ("LDL^T, SPD" if args.spd else "LDL^T") if args.symmetric else "LU"
     if comm.rank == 0:
         print(f"| preset {args.preset} z {args.z} d {args.diameter} {args.element} | dofs {dofs} | ranks {comm.size} "
-              f"| {('LDL^T, SPD' if args.spd else 'LDL^T') if args.symmetric else 'LU'} {' '.join(args.mumps)} |")
+              f"| {factorisation} {' '.join(args.mumps)} |")
         print("| part | median (s) | first (s) |")
         print("|---|---|---|")
         for k, v in times.items():
