@@ -42,16 +42,19 @@ def _defined(tree: ast.Module) -> set[str]:
     return names
 
 
+def _public(body: list[ast.stmt]) -> list[ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef]:
+    """The functions and classes of a body whose names do not start with an underscore."""
+    return [n for n in body
+            if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)) and not n.name.startswith("_")]
+
+
 def _undocumented(body: list[ast.stmt], prefix: str = "") -> list[str]:
     missing = []
-    for node in body:
-        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
-            if node.name.startswith("_"):
-                continue
-            if not ast.get_docstring(node):
-                missing.append(f"{prefix}{node.name} (line {node.lineno})")
-            if isinstance(node, ast.ClassDef):
-                missing += _undocumented(node.body, f"{node.name}.")
+    for node in _public(body):
+        if not ast.get_docstring(node):
+            missing.append(f"{prefix}{node.name} (line {node.lineno})")
+        if isinstance(node, ast.ClassDef):
+            missing += _undocumented(node.body, f"{node.name}.")
     return missing
 
 
@@ -61,8 +64,7 @@ def test_module_documents_its_public_api(path: Path) -> None:
     assert ast.get_docstring(tree), f"{path}: no module docstring"
     missing = _undocumented(tree.body)
     assert not missing, f"{path}: public names without a docstring: {', '.join(missing)}"
-    public = [n.name for n in tree.body
-              if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)) and not n.name.startswith("_")]
+    public = [n.name for n in _public(tree.body)]
     names = _all_names(tree)
     if public and path.name != "__main__.py":
         assert names is not None, f"{path}: defines {public[:3]} ... but has no __all__"
@@ -77,3 +79,4 @@ def test_the_checks_can_fail() -> None:
                      '    """c"""\n    def g(self):\n        pass\n')
     assert _undocumented(tree.body) == ["f (line 3)", "C.g (line 7)"]
     assert sorted(set(_all_names(tree)) - _defined(tree)) == ["ghost"]
+    assert _all_names(ast.parse("def f():\n    pass\n")) is None
