@@ -51,12 +51,20 @@ def test_descent_slides_a_straight_beam_into_the_exact_circle(method):
     tip = system.nodal_values(net.groups["tip"])[0]
     closure = np.linalg.norm(np.array([H.LENGTH, 0.0, 0.0]) + tip[:3]) / H.LENGTH
     assert closure < 1e-8  # exact: 0, the tip is back at the root
+    # the descents stop once the residual passes Newton's test (checked here on its own)
+    problem.residual(problem.x, problem.b)
+    fn, mn = problem.residual_norms(problem.b)
+    tf = max(H.NEWTON["rtol"] * problem.load_scale(), H.NEWTON["atol"] * problem.force_scale)
+    assert max(fn / tf, mn / (tf * problem.length_scale)) <= 1.0
     th = system.total_rotation()[:, 2]
     rel = (np.diff(th) + math.pi) % (2 * math.pi) - math.pi
-    # the descents stop once the residual passes Newton's test: the inertia and qn descents
-    # end on a Newton-like step and land within 1e-11 rad; LM, linear at its end, 1.4e-8
-    # (measured); 1e-7 rad is a moment residual of ~1e-7 EI/L, about Newton's tolerance
-    assert abs(th[0] + rel.sum() - 2 * math.pi) < (1e-7 if method == "lm" else 1e-9)
+    # and that test is all that bounds where they land: the moment tolerance here is
+    # 2e-8 EI/L, and 1e-7 rad is a tip-moment error of 1e-7 EI/L. Measured: inertia 1e-11 rad
+    # on earlier machines and 1.0e-8 on an AMD EPYC (2026-12-18: its 96 iterations end on a
+    # Newton step from 4e4 times the tolerance, which lands at 0.17 of it; the path of a
+    # nonconvex descent changes with round-off), qn 2.7e-11, LM 1.4e-8. A lost turn (2 pi) or a rebase that drops its rotation
+    # (more than AUTO_REBASE_ANGLE) is far above that.
+    assert abs(th[0] + rel.sum() - 2 * math.pi) < 1e-7
 
 
 @pytest.mark.parametrize("method", ["inertia", "qn"])
