@@ -299,6 +299,21 @@ class StaticProblem:
                 np.abs(self._fext[m]).max(initial=0.0) / self.length_scale]
         return self.comm.allreduce(float(max(vals)), op=MPI.MAX)
 
+    def tolerances(self, rtol: float, atol: float) -> tuple[float, float]:
+        """Equilibrium tolerances of the current loading, as every solver applies them.
+
+        Args:
+            rtol: Relative tolerance on ``load_scale()``.
+            atol: Absolute tolerance on ``force_scale`` (the largest EA, uN).
+
+        Returns:
+            ``(force tolerance (uN), moment tolerance (uN um))``; the moment tolerance is the
+            force tolerance times the median element length. A state is in equilibrium when
+            ``residual_norms`` are below both.
+        """
+        tol_f = max(rtol * self.load_scale(), atol * self.force_scale)
+        return tol_f, tol_f * self.length_scale
+
     # ------------------------------------------------------------ reactions
     def reactions(self, group: str) -> npt.NDArray[np.float64]:
         """Total reaction (force uN, moment uN um) on a constrained group at the last residual.

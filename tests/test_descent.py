@@ -54,8 +54,8 @@ def test_descent_slides_a_straight_beam_into_the_exact_circle(method):
     # the descents stop once the residual passes Newton's test (checked here on its own)
     problem.residual(problem.x, problem.b)
     fn, mn = problem.residual_norms(problem.b)
-    tf = max(H.NEWTON["rtol"] * problem.load_scale(), H.NEWTON["atol"] * problem.force_scale)
-    assert max(fn / tf, mn / (tf * problem.length_scale)) <= 1.0
+    tf, tm = problem.tolerances(H.NEWTON["rtol"], H.NEWTON["atol"])
+    assert max(fn / tf, mn / tm) <= 1.0
     th = system.total_rotation()[:, 2]
     rel = (np.diff(th) + math.pi) % (2 * math.pi) - math.pi
     # and that test is all that bounds where they land: the moment tolerance here is

@@ -335,9 +335,7 @@ class ArcLength:
 
     def tolerances(self) -> tuple[float, float]:
         """Current (force, moment) tolerances (uN, uN um), as in the Newton solver."""
-        p, o = self.problem, self.options
-        tol_f = max(o.rtol * p.load_scale(), o.atol * p.force_scale)
-        return tol_f, tol_f * p.length_scale
+        return self.problem.tolerances(self.options.rtol, self.options.atol)
 
     def _residual(self, lam: float) -> float:
         """R(x, lam) into problem.b (prescribed rows: x - held); returns the scaled residual."""

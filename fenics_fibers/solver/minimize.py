@@ -373,9 +373,7 @@ class _Context:
     def tol(self) -> tuple[float, float]:
         if self.tolerances is not None:
             return self.tolerances()
-        p = self.p
-        tf = max(self.nopt.rtol * p.load_scale(), self.nopt.atol * p.force_scale)
-        return tf, tf * p.length_scale
+        return self.p.tolerances(self.nopt.rtol, self.nopt.atol)
 
     def evaluate(self, vec: PETSc.Vec) -> tuple[float, float]:
         """(potential, scaled residual) at vec; leaves the residual in problem.b."""
@@ -892,8 +890,7 @@ def _lm_descent(problem: StaticProblem, options: DescentOptions | None = None,
     def tol() -> tuple[float, float]:
         if tolerances is not None:
             return tolerances()
-        tf = max(nopt.rtol * problem.load_scale(), nopt.atol * problem.force_scale)
-        return tf, tf * problem.length_scale
+        return problem.tolerances(nopt.rtol, nopt.atol)
 
     def evaluate(vec: PETSc.Vec) -> tuple[float, float]:
         problem.residual(vec, F)

@@ -324,9 +324,7 @@ class NewtonSolver:
 
     def tolerances(self) -> tuple[float, float]:
         """Current (force, moment) tolerances (uN, uN um)."""
-        p, o = self.problem, self.options
-        tol_f = max(o.rtol * p.load_scale(), o.atol * p.force_scale)
-        return tol_f, tol_f * p.length_scale
+        return self.problem.tolerances(self.options.rtol, self.options.atol)
 
     def _converged(self, snes: PETSc.SNES, it: int, norms: tuple[float, float, float]) -> int:
         F = snes.getFunction()[0]
