@@ -62,8 +62,8 @@ def test_descent_slides_a_straight_beam_into_the_exact_circle(method):
     # 2e-8 EI/L, and 1e-7 rad is a tip-moment error of 1e-7 EI/L. Measured: inertia 1e-11 rad
     # on earlier machines and 1.0e-8 on an AMD EPYC (2026-12-18: its 96 iterations end on a
     # Newton step from 4e4 times the tolerance, which lands at 0.17 of it; the path of a
-    # nonconvex descent changes with round-off), qn 2.7e-11, LM 1.4e-8. A lost turn (2 pi) or a rebase that drops its rotation
-    # (more than AUTO_REBASE_ANGLE) is far above that.
+    # nonconvex descent changes with round-off), qn 2.7e-11, LM 1.4e-8. A lost turn (2 pi) or
+    # a rebase that drops its rotation (more than AUTO_REBASE_ANGLE) is far above that.
     assert abs(th[0] + rel.sum() - 2 * math.pi) < 1e-7
 
 
