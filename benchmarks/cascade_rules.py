@@ -70,6 +70,8 @@ HERE = Path(__file__).resolve().parent
 #: variant -> (continuation option changes, descent options)
 VARIANTS = {
     "current": ({}, DescentOptions()),
+    "snap step 0.025": ({"max_snap_step": 0.025}, DescentOptions()),
+    "snap step 0.005": ({"max_snap_step": 0.005}, DescentOptions()),
     "no slow rule": ({"slow_cuts": 10**6}, DescentOptions()),
     "no rebase": ({}, DescentOptions(rebase=False)),
     "qn hand-over": ({}, DescentOptions(handover="qn")),

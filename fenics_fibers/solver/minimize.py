@@ -167,6 +167,13 @@ class DescentResult:
 
 _DEBUG = False
 
+#: Optional per-iteration monitor of the ``inertia`` descent (diagnostics, benchmarks):
+#: called after every accepted step as ``MONITOR(problem, info)`` with ``info`` a dict of
+#: the iteration number, energy (uN um), scaled residual, shift, step length, rotation-cap
+#: factor, directional derivative (uN um), largest nodal displacement and rotation steps
+#: (um, rad) and whether the rotation base was moved. ``problem.x`` holds the new state.
+MONITOR = None
+
 #: The inertia descent stops (``stagnation``) when ``STAGNATION_WINDOW`` accepted steps
 #: together lower the energy by less than ``STAGNATION_DROP`` of its magnitude.
 STAGNATION_WINDOW = 10
@@ -463,6 +470,14 @@ class _Context:
         D.array_w[:] = np.maximum(darr, floor)
         D.array_w[p.constrained] = 0.0
 
+    def largest_nodal(self, v: PETSc.Vec, first: int) -> float:
+        """Largest nodal norm of the translation (``first = 0``) or rotation (3) part of v."""
+        dofs = self.p.system.vertex_dofs[:self.p.system.nm.num_owned_vertices, first:first + 3]
+        if first == 3 and self.rot_dofs is None:
+            return 0.0
+        local = float(np.max(np.linalg.norm(v.array_r[dofs], axis=1))) if len(dofs) else 0.0
+        return self.p.comm.allreduce(local, op=MPI.MAX)
+
     def cap(self, dx: PETSc.Vec, limit: float | None) -> float:
         """Scale dx so that no node rotates by more than ``limit``; returns the factor."""
         if not limit or self.rot_dofs is None or not len(self.rot_dofs):
@@ -554,6 +569,11 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
             problem.residual(x, F)
             reason = "line_search"
             break
+        if MONITOR is not None:
+            step = trial - x
+            info = {"it": it, "mu": mu, "cap": capf, "alpha": alpha, "slope": slope, "dE": e_trial - energy,
+                    "step_u": ctx.largest_nodal(step, 0), "step_r": ctx.largest_nodal(step, 3)}
+            step.destroy()
         trial.copy(x)
         if _DEBUG:
             print(f"  it {it} rot {problem.system.max_rotation():.2f} mu {mu:.1e} cap {capf:.3g} alpha {alpha:.3g} dE {e_trial - energy:.3e} scaled {s_trial:.3e}", flush=True)
@@ -563,6 +583,9 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
             energy, scaled = ctx.evaluate(x)
             ctx.offset += e_old - energy
             energies = []  # the discrete energy changes with the base
+        if MONITOR is not None:
+            info.update(energy=energy, scaled=scaled, rebased=bool(ctx.rebases and energies == []))
+            MONITOR(problem, info)
         problem.jacobian(x, A)
         accepted += 1
         history.append(scaled)
