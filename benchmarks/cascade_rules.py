@@ -70,6 +70,17 @@ HERE = Path(__file__).resolve().parent
 #: variant -> (continuation option changes, descent options)
 VARIANTS = {
     "current": ({}, DescentOptions()),
+    "mixed": ({}, DescentOptions(mixed=True)),
+    "mixed soc 0.1": ({}, DescentOptions(mixed=True, correction=0.1)),
+    "soc 0.1": ({}, DescentOptions(correction=0.1)),
+    "soc 0.1 cg": ({}, DescentOptions(correction=0.1, correction_krylov=True)),
+    "soc 0.1 cg memory": ({}, DescentOptions(correction=0.1, correction_krylov=True, shift_memory=True)),
+    "soc 0.01 cg": ({}, DescentOptions(correction=0.01, correction_krylov=True)),
+    "soc 1 cg": ({}, DescentOptions(correction=1.0, correction_krylov=True)),
+    "mixed soc 0.1 cg": ({}, DescentOptions(mixed=True, correction=0.1, correction_krylov=True)),
+    "mixed soc 0.1 lag 5": ({}, DescentOptions(mixed=True, correction=0.1, correction_every=5)),
+    "elimination 1": ({}, DescentOptions(elimination=1)),
+    "elimination 2": ({}, DescentOptions(elimination=2)),
     "snap step 0.025": ({"max_snap_step": 0.025}, DescentOptions()),
     "snap step 0.005": ({"max_snap_step": 0.005}, DescentOptions()),
     "no slow rule": ({"slow_cuts": 10**6}, DescentOptions()),
