@@ -18,7 +18,9 @@ with each solver variant:
                    before 2026-12-17) instead of the tangent rate at the new state;
 ``lm``             Levenberg-Marquardt descent alone;
 ``inertia N -> lm`` the inertia stage cut at N iterations, LM (up to 400) from there;
-``shift memory``   the inertia ladder with a memory (``DescentOptions.shift_memory``).
+``shift memory``   the inertia ladder with a memory (``DescentOptions.shift_memory``);
+``snap step S``    ``max_snap_step = S``: one descent may jump over up to S of strain
+                   (0.025: one descent per record interval).
 
 The records at the end of the interval are equilibria and stable for every variant, but
 a cascade is path dependent (a different sequence of descents can end in a different
@@ -70,17 +72,6 @@ HERE = Path(__file__).resolve().parent
 #: variant -> (continuation option changes, descent options)
 VARIANTS = {
     "current": ({}, DescentOptions()),
-    "mixed": ({}, DescentOptions(mixed=True)),
-    "mixed soc 0.1": ({}, DescentOptions(mixed=True, correction=0.1)),
-    "soc 0.1": ({}, DescentOptions(correction=0.1)),
-    "soc 0.1 cg": ({}, DescentOptions(correction=0.1, correction_krylov=True)),
-    "soc 0.1 cg memory": ({}, DescentOptions(correction=0.1, correction_krylov=True, shift_memory=True)),
-    "soc 0.01 cg": ({}, DescentOptions(correction=0.01, correction_krylov=True)),
-    "soc 1 cg": ({}, DescentOptions(correction=1.0, correction_krylov=True)),
-    "mixed soc 0.1 cg": ({}, DescentOptions(mixed=True, correction=0.1, correction_krylov=True)),
-    "mixed soc 0.1 lag 5": ({}, DescentOptions(mixed=True, correction=0.1, correction_every=5)),
-    "elimination 1": ({}, DescentOptions(elimination=1)),
-    "elimination 2": ({}, DescentOptions(elimination=2)),
     "snap step 0.025": ({"max_snap_step": 0.025}, DescentOptions()),
     "snap step 0.005": ({"max_snap_step": 0.005}, DescentOptions()),
     "no slow rule": ({"slow_cuts": 10**6}, DescentOptions()),

@@ -145,7 +145,7 @@ def plot(rows: list[dict], path: str) -> None:
     axes[0].set(xlabel="descent iteration", ylabel="(E - E_end) / |E_end|", title="energy above the end state")
     axes[1].set(xlabel="descent iteration", ylabel="residual / tolerance", title="scaled residual")
     axes[2].set(xlabel="descent iteration", ylabel="|q / q_end - 1|",
-                title="recorded quantities (solid: stress, dotted: U_bend)")
+                title="recorded quantities\n(solid: stress, dotted: U_bend)")
     axes[0].legend(fontsize=7)
     fig.savefig(path, dpi=120)
     plt.close(fig)

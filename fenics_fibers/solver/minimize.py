@@ -32,11 +32,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fenics_fibers._mpi import MPI  # (MPI before dolfinx)
+from fenics_fibers._mpi import MPI
 from fenics_fibers.problem import StaticProblem
 from fenics_fibers.solver.newton import NewtonOptions, configure_direct_solver, prefixed_ksp, unique_prefix
 
-from dolfinx.fem import petsc as fem_petsc  # noqa: E402
 from petsc4py import PETSc  # noqa: E402
 
 __all__ = ["DescentOptions", "DescentResult", "energy_descent", "negative_eigenvalue_count"]
@@ -104,12 +103,6 @@ class DescentOptions:
     qn_iterations: int = 4000
     qn_memory: int = 10
     qn_refresh: int = 20
-    elimination: int = 0
-    mixed: bool = False
-    correction: float = 0.0
-    correction_every: int = 1
-    correction_krylov: bool = False
-    elimination_iterations: int = 20
 
     def __post_init__(self) -> None:
         from fenics_fibers.errors import InputError
@@ -173,7 +166,6 @@ class DescentResult:
 
 
 _DEBUG = False
-_DEBUG_ELIM = False
 
 #: Optional per-iteration monitor of the ``inertia`` descent (diagnostics, benchmarks):
 #: called after every accepted step as ``MONITOR(problem, info)`` with ``info`` a dict of
@@ -419,11 +411,8 @@ class _Context:
         return prefix, energy, scaled, D, B
 
     def line_search(self, x: PETSc.Vec, dx: PETSc.Vec, trial: PETSc.Vec, energy: float, scaled: float,
-                    slope: float, e_start: float, curve: PETSc.Vec | None = None
-                    ) -> tuple[bool, float, float, float, int]:
+                    slope: float, e_start: float) -> tuple[bool, float, float, float, int]:
         """Armijo backtracking on the energy along dx from x (halving, at most 30 trials).
-
-        With ``curve`` the trials lie on the arc ``x + alpha dx + alpha^2 curve``.
 
         A trial whose energy differs from the current one only at round-off is judged by
         its residual; a direction that is not downhill (``slope >= 0``) is accepted only so.
@@ -437,8 +426,6 @@ class _Context:
         for cuts in range(30):
             x.copy(trial)
             trial.axpy(alpha, dx)
-            if curve is not None:
-                trial.axpy(alpha * alpha, curve)
             e_trial, s_trial = self.evaluate(trial)
             if abs(e_trial - energy) <= roundoff:
                 ok = s_trial < scaled
@@ -515,28 +502,6 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
     dx, trial = x.duplicate(), x.duplicate()
     e_start = energy
     mu_last = INERTIA_TOLERANCE
-    mix = None
-    if o.mixed and problem.system.nonlinear:
-        from fenics_fibers.physics.mixed import MixedStressTangent
-
-        mix = getattr(problem.system, "_mixed_tangent", None)
-        if mix is None:
-            mix = problem.system._mixed_tangent = MixedStressTangent(problem.system)
-        problem.from_vec(x)
-        mix.reset()
-
-    def tangent() -> None:
-        # the mixed tangent away from equilibrium; the exact one where the residual passes
-        # (there its inertia is the stability certificate)
-        if mix is None or scaled <= 1.0:
-            problem.jacobian(x, A)
-            return
-        problem.from_vec(x)
-        mix.prepare()
-        A.zeroEntries()
-        fem_petsc.assemble_matrix(A, mix.form, bcs=problem.bcs)
-        A.assemble()
-
     it = accepted = fact = 0
     neg = -1
     reason = "max_iterations"
@@ -545,13 +510,6 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
     perturbed = 0
     refused, recent = False, deque(maxlen=SHIFT_MEMORY)  # the ladder's memory (o.shift_memory)
     ksp = None  # one KSP for the whole descent: MUMPS's analysis is done once
-    alpha_last, local_fact = 1.0, 0
-    ksp_c, Bc, prefix_c = None, None, None
-    krylov_its = 0
-    if o.correction > 0:
-        Bc = B.duplicate(copy=True)
-        prefix_c = unique_prefix("ffsoc")
-        configure_direct_solver(prefix_c, nopt.linear_solver, symmetric=True)
     while it < o.max_iterations:
         it += 1
         # the smallest shift of 0, mu, 10 mu, ... that makes K + mu D positive definite
@@ -564,15 +522,6 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
             if refused:
                 mu = mu_last  # the lower shift was refused last time: keep the one that worked
             climb_from = max(o.shift0, max(recent, default=0.0) / 10.0)
-        if o.elimination and scaled > 1.0 and (it == 1 or alpha_last < 1.0):
-            energy, scaled, n_loc = _eliminate(problem, ctx, x, trial, D, energy, scaled, e_start, o)
-            local_fact += n_loc
-            if mix is not None:
-                problem.from_vec(x)
-                mix.reset()
-            tangent()
-            if scaled <= 1.0 and mu_last <= INERTIA_TOLERANCE:
-                mu = INERTIA_TOLERANCE
         mu_try = mu
         ksp, mu, neg_k, f = _shifted_factorization(A, B, D, mu, climb_from, prefix, comm, ksp)
         fact += f
@@ -595,10 +544,7 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
                 break
             perturbed += 1
             energy, scaled = ctx.evaluate(x)
-            if mix is not None:
-                problem.from_vec(x)
-                mix.reset()
-            tangent()
+            problem.jacobian(x, A)
             mu_last = max(mu, o.mu0)
             continue
         mu_last = mu
@@ -610,47 +556,7 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
             nc = _negative_curvature(ksp, A, D, F, problem, ctx, o)
         capf = ctx.cap(dx, o.max_rotation_step)
         slope = F.dot(dx)  # directional derivative of the energy (< 0: descent)
-        if mix is not None:
-            problem.from_vec(x)
-            mix.predict(dx)
-        curve = None
-        if o.correction > 0 and nc is None:
-            # second-order correction with a shifted factorisation: pulls the stiff rows of
-            # the straight step back onto the valley, damps the soft ones
-            if o.correction_krylov:
-                A.copy(Bc, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
-                dshift = A.getDiagonal()
-                dshift.axpy(o.correction, D)
-                Bc.setDiagonal(dshift)
-                dshift.destroy()
-                if ksp_c is None:
-                    ksp_c = PETSc.KSP().create(comm)
-                    ksp_c.setType("cg")
-                    ksp_c.getPC().setType("bjacobi")
-                    ksp_c.setTolerances(rtol=1e-3, max_it=500)
-                ksp_c.setOperators(Bc)
-                ksp_c.setUp()
-                if ksp_c.getPC().getType() == "bjacobi":
-                    for sub in ksp_c.getPC().getBJacobiSubKSP():
-                        sub.getPC().setType("icc")
-            elif ksp_c is None or it % o.correction_every == 1 or o.correction_every == 1:
-                ksp_c, _, _, f_c = _shifted_factorization(A, Bc, D, o.correction, o.correction, prefix_c, comm, ksp_c)
-                fact += f_c
-            x.copy(trial)
-            trial.axpy(1.0, dx)
-            problem.residual(trial, F)
-            curve = dx.duplicate()
-            F.scale(-1.0)
-            ksp_c.solve(F, curve)
-            if o.correction_krylov:
-                krylov_its += ksp_c.getIterationNumber()
-                if ksp_c.getConvergedReason() < 0:
-                    curve.destroy()
-                    curve = None
-            problem.residual(x, F)
-        ok, alpha, e_trial, s_trial, _ = ctx.line_search(x, dx, trial, energy, scaled, slope, e_start, curve)
-        if curve is not None:
-            curve.destroy()
+        ok, alpha, e_trial, s_trial, _ = ctx.line_search(x, dx, trial, energy, scaled, slope, e_start)
         if nc is not None:
             # a step along the direction of negative curvature: from near a saddle the
             # shifted Newton step only grows the unstable component geometrically
@@ -663,7 +569,6 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
             problem.residual(x, F)
             reason = "line_search"
             break
-        alpha_last = alpha
         if MONITOR is not None:
             step = trial - x
             info = {"it": it, "mu": mu, "cap": capf, "alpha": alpha, "slope": slope, "dE": e_trial - energy,
@@ -673,12 +578,6 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
         if _DEBUG:
             print(f"  it {it} rot {problem.system.max_rotation():.2f} mu {mu:.1e} cap {capf:.3g} alpha {alpha:.3g} dE {e_trial - energy:.3e} scaled {s_trial:.3e}", flush=True)
         energy, scaled = e_trial, s_trial
-        if mix is not None:
-            if alpha > 0:
-                mix.advance(alpha)
-            else:  # a step along negative curvature: start the forces afresh
-                problem.from_vec(x)
-                mix.reset()
         if o.rebase and ctx.rebase(x):
             e_old = energy
             energy, scaled = ctx.evaluate(x)
@@ -687,7 +586,7 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
         if MONITOR is not None:
             info.update(energy=energy, scaled=scaled, rebased=bool(ctx.rebases and energies == []))
             MONITOR(problem, info)
-        tangent()
+        problem.jacobian(x, A)
         accepted += 1
         history.append(scaled)
         energies.append(energy)
@@ -699,128 +598,11 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
             break
     if ksp is not None:
         ksp.destroy()
-    if ksp_c is not None:
-        ksp_c.destroy()
-    if Bc is not None:
-        Bc.destroy()
-    if _DEBUG_ELIM:
-        print(f"  [descent] its {it} fact {fact} local fact {local_fact} krylov {krylov_its} reason {reason}", flush=True)
     problem.from_vec(x)
     problem.residual(x, F)
     B.destroy()
     return DescentResult(reason == "converged", it, accepted, e_start, energy + ctx.offset, neg if reason != "converged" else 0,
                          reason, time.perf_counter() - t0, fact, history, ctx.rebases)
-
-
-def _node_residual(problem: StaticProblem, tolerances: tuple[float, float]) -> np.ndarray:
-    """Scaled residual per network node at the residual in ``problem.b`` (on every rank)."""
-    p = problem
-    s = p.system
-    arr = p.b.array_r
-    tf, tm = tolerances
-    nv = s.nm.num_owned_vertices
-    vd = s.vertex_dofs[:nv]
-    r = np.zeros(s.nm.network.num_nodes)
-    free = ~p.constrained
-    f = np.where(free[vd[:, :3]], np.abs(arr[vd[:, :3]]), 0.0).max(axis=1) / tf
-    m = np.where(free[vd[:, 3:]], np.abs(arr[vd[:, 3:]]), 0.0).max(axis=1) / tm if s.has_rotations else 0.0
-    r[s.nm.vertex_node[:nv]] = np.maximum(f, m)
-    out = np.empty_like(r)
-    p.comm.Allreduce(r, out, op=MPI.MAX)
-    return out
-
-
-def _hot_region(problem: StaticProblem, residual: np.ndarray, hops: int, fraction: float = 0.1
-                ) -> np.ndarray | None:
-    """Nodes whose residual is within 1/10 of the largest, and ``hops`` element layers around."""
-    from scipy.sparse import coo_matrix, identity
-
-    net = problem.system.nm.network
-    if not np.isfinite(residual).all() or residual.max() <= 0:
-        return None
-    seeds = residual >= 0.1 * residual.max()
-    e = net.elements
-    adj = coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
-                     shape=(net.num_nodes,) * 2).tocsr() + identity(net.num_nodes, format="csr")
-    region = seeds.astype(float)
-    for _ in range(hops):
-        region = adj @ region
-    inside = region > 0
-    if inside.sum() > fraction * net.num_nodes:
-        return None
-    return np.nonzero(inside)[0]
-
-
-def _eliminate(problem: StaticProblem, ctx: _Context, x: PETSc.Vec, trial: PETSc.Vec, D: PETSc.Vec,
-               energy: float, scaled: float, e_start: float, o: DescentOptions) -> tuple[float, float, int]:
-    """Nonlinear elimination: relax the out-of-equilibrium region with the rest of x held.
-
-    Returns:
-        ``(energy, scaled residual, factorisations of the region's matrix)`` at the new x.
-    """
-    p = problem
-    comm = p.comm
-    region = _hot_region(p, _node_residual(p, ctx.tol()), o.elimination)
-    if region is None:
-        return energy, scaled, 0
-    _, dofs = p.system.owned_node_dofs(region)
-    dofs = np.unique(dofs.ravel())
-    dofs = dofs[~p.constrained[dofs]].astype(np.int32)
-    start = x.getOwnershipRange()[0]
-    iset = PETSc.IS().createGeneral((dofs + start).astype(np.int32), comm=comm)
-    prefix = unique_prefix("ffelim")
-    configure_direct_solver(prefix, ctx.nopt.linear_solver, symmetric=True)
-    A = p.A
-    dx = x.duplicate()
-    sub = D.getSubVector(iset)
-    Db = sub.copy()
-    D.restoreSubVector(iset, sub)
-    fact = 0
-    ksp = None
-    Bb = None
-    for _ in range(o.elimination_iterations):
-        tf, tm = ctx.tol()
-        arr = p.b.array_r
-        loc = float(np.max(np.abs(arr[dofs]) / np.where(p._is_force[dofs], tf, tm))) if len(dofs) else 0.0
-        loc = comm.allreduce(loc, op=MPI.MAX)
-        if loc <= 1.0:
-            break
-        p.jacobian(x, A)
-        Ab = A.createSubMatrix(iset, iset)
-        if Bb is None:
-            Bb = Ab.duplicate(copy=True)
-            Bb.setOption(PETSc.Mat.Option.SYMMETRIC, True)
-        ksp, mu, _, f = _shifted_factorization(Ab, Bb, Db, INERTIA_TOLERANCE, o.shift0, prefix, comm, ksp)
-        fact += f
-        Ab.destroy()
-        if ksp is None:
-            break
-        rb = p.b.getSubVector(iset)
-        rhs = rb.copy()
-        p.b.restoreSubVector(iset, rb)
-        rhs.scale(-1.0)
-        db = rhs.duplicate()
-        ksp.solve(rhs, db)
-        dx.set(0.0)
-        dx.array_w[dofs] = db.array_r
-        rhs.destroy()
-        db.destroy()
-        ctx.cap(dx, o.max_rotation_step)
-        slope = p.b.dot(dx)
-        ok, alpha, e_trial, s_trial, _ = ctx.line_search(x, dx, trial, energy, scaled, slope, e_start)
-        if not ok:
-            p.residual(x, p.b)
-            break
-        trial.copy(x)
-        energy, scaled = e_trial, s_trial
-    if ksp is not None:
-        ksp.destroy()
-    if Bb is not None:
-        Bb.destroy()
-    Db.destroy()
-    dx.destroy()
-    iset.destroy()
-    return energy, scaled, fact
 
 
 def _shifted_factorization(A: PETSc.Mat, B: PETSc.Mat, D: PETSc.Vec, mu: float, mu0: float, prefix: str,
