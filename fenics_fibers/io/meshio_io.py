@@ -74,6 +74,46 @@ def _abaqus_element_radii(path: Path, mesh, blocks, num_lines: int) -> npt.NDArr
     return er
 
 
+def _meshio_read(path: Path):  # noqa: ANN202
+    """``meshio.read`` with its failures turned into one :class:`MeshFileError`.
+
+    meshio prints its own messages (to stdout and, through rich, to stderr) and calls
+    ``sys.exit(1)`` when no reader accepts a file; both are captured here.
+
+    Args:
+        path: The file.
+
+    Returns:
+        The ``meshio.Mesh``.
+
+    Raises:
+        MeshFileError: The file cannot be read (the message keeps meshio's first line).
+    """
+    import contextlib
+    import io
+
+    import meshio
+
+    text = io.StringIO()
+    try:
+        with contextlib.redirect_stdout(text), contextlib.redirect_stderr(text):
+            mesh = meshio.read(path)
+    except (Exception, SystemExit) as exc:  # meshio raises many types, and SystemExit
+        said = " ".join(line.strip() for line in text.getvalue().splitlines() if line.strip())
+        if isinstance(exc, SystemExit):
+            what = "no meshio reader accepts it"
+        else:
+            what = f"{type(exc).__name__}: {exc}"
+        detail = f"{what}; meshio said: {said}" if said else what
+        if len(detail) > 300:
+            detail = detail[:297] + "..."
+        raise MeshFileError(f"cannot read it ({detail})", file=path) from None
+    said = " ".join(line.strip() for line in text.getvalue().splitlines() if line.strip())
+    if said:
+        warnings.warn(f"{path}: meshio: {said[:300]}", stacklevel=3)
+    return mesh
+
+
 def read_network(
     path: str | os.PathLike, radius: float | npt.ArrayLike | None = None, infer_faces: bool | None = None
 ) -> Network:
@@ -97,14 +137,11 @@ def read_network(
     path = Path(path)
     if not path.exists():
         raise MeshFileError("no such file", file=path)
+    if path.is_dir():
+        raise MeshFileError("is a folder, not a mesh file", file=path)
     if path.suffix.lower() == ".msh":
         return read_msh(path, radius=radius, infer_faces=infer_faces)
-    import meshio
-
-    try:
-        mesh = meshio.read(path)
-    except Exception as exc:  # meshio raises many types for bad files
-        raise MeshFileError(f"cannot read it ({type(exc).__name__}: {exc})", file=path) from None
+    mesh = _meshio_read(path)
     points = np.asarray(mesh.points, dtype=np.float64)
     if points.ndim != 2 or points.shape[1] not in (2, 3):
         raise MeshFileError("points must be 2D or 3D", file=path, field="points", value=points.shape)
@@ -114,6 +151,12 @@ def read_network(
     if not blocks:
         raise MeshFileError(f"no 2-node line cells (found {sorted({b.type for b in mesh.cells})})",
                             file=path, field="cells")
+    other = {b.type: len(b.data) for b in mesh.cells if b.type not in ("line", "vertex")}
+    if other:
+        raise MeshFileError("the file also holds cells that are not 2-node lines ("
+                            + ", ".join(f"{n} {t}" for t, n in sorted(other.items()))
+                            + "); a network file may hold only line (and vertex) cells", file=path,
+                            field="cells")
     elements = np.concatenate([b.data for _, b in blocks]).astype(np.int64)
 
     def cell_field(name: str) -> npt.NDArray[np.float64] | None:

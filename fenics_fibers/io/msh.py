@@ -230,6 +230,13 @@ def read_msh(
         tags, coords, _ = gmsh.model.mesh.getNodes()
         if len(tags) == 0:
             raise MeshFileError("the file has no nodes", file=path)
+        others = [t for t in gmsh.model.mesh.getElementTypes() if t not in (_LINE, _POINT)]
+        if others:
+            found = ", ".join(f"{len(gmsh.model.mesh.getElementsByType(t)[0])} "
+                              f"{gmsh.model.mesh.getElementProperties(t)[0].lower()}" for t in sorted(others))
+            raise MeshFileError(f"the file also holds elements that are not 2-node lines ({found}); "
+                                "a network file may hold only line (and point) elements", file=path,
+                                field="elements")
         types = gmsh.model.mesh.getElementTypes(1)
         if len(types) == 0:
             raise MeshFileError("the file has no line elements (dimension 1)", file=path)

@@ -38,6 +38,32 @@ def components(network: Network) -> tuple[int, npt.NDArray[np.int32]]:
     return connected_components(graph, directed=False)
 
 
+def _check_duplicate_elements(elements: npt.NDArray[np.int64], source: object = None) -> None:
+    """Refuse two elements that join the same two nodes (in the same or reversed order).
+
+    A duplicated element doubles a fiber's stiffness silently, and a file with every
+    element listed twice has crashed the mesh partitioner (``malloc(): invalid next size``).
+
+    Args:
+        elements: Element connectivity (M, 2), node indices.
+        source: File named in the message.
+
+    Raises:
+        NetworkError: Naming the first duplicated pair and how many elements are duplicates.
+    """
+    key = np.sort(elements, axis=1)
+    order = np.lexsort((key[:, 1], key[:, 0]))
+    ks = key[order]
+    dup = np.nonzero((ks[1:] == ks[:-1]).all(axis=1))[0]
+    if not len(dup):
+        return
+    i, j = sorted((int(order[dup[0]]), int(order[dup[0] + 1])))
+    kind = "a reversed duplicate of" if elements[i, 0] != elements[j, 0] else "a duplicate of"
+    raise NetworkError(f"element {j} is {kind} element {i} (both join nodes {key[i].tolist()}); "
+                       f"{len(dup)} duplicated elements in all: remove them", file=source,
+                       field=f"element {j}", value=elements[j].tolist())
+
+
 def validate_network(network: Network, source: object = None, *, connected: bool = True) -> Network:
     """Check a network and return it unchanged.
 
@@ -81,6 +107,7 @@ def validate_network(network: Network, source: object = None, *, connected: bool
         raise NetworkError(
             f"box size {size:.3g} um looks like nanometres: coordinates must be in micrometres",
             file=source, field="nodes", value=size)
+    _check_duplicate_elements(e, source)
     length = network.element_length
     same = e[:, 0] == e[:, 1]
     if same.any() or (length == 0).any():
