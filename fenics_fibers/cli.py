@@ -106,7 +106,7 @@ def _network_command(sub: argparse._SubParsersAction) -> None:
     add_radius_options(p)
     p.add_argument("--elements-per-fiber", type=int, metavar="M", help="elements per fiber (default 2)")
     p.add_argument("--min-fiber-length", type=float, metavar="L", help="re-draw fibers shorter than L um")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--seed", type=positive(int, allow_zero=True), default=0, help="random seed (>= 0, default 0)")
     p.add_argument("--picture", metavar="PNG", help="also render a picture of the network")
     p.add_argument("--export", metavar="FILE", help="also write VTU/XDMF for ParaView")
     p.add_argument("-o", "--output", required=True, metavar="FILE.msh", help="output network file")

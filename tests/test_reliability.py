@@ -139,3 +139,105 @@ def test_files_meshio_cannot_read(tmp_path, name, content):
     line = check_one_line(res, str(path))
     assert line.startswith("fenics-fibers info: error: ") and res.stdout == ""
     assert "\n" not in res.stderr.strip()  # meshio's own text (printed before sys.exit) is not shown apart
+
+
+# ------------------------------------------------------------- 8. small tracebacks
+def _beam_scene(tmp_path: Path, steps: str, extra: str = "") -> Path:
+    from fenics_fibers.network.shapes import straight_beam
+
+    write_msh(straight_beam(10.0, 4, 0.1), tmp_path / "beam.msh")
+    scene = tmp_path / "scene.toml"
+    scene.write_text(f'[mesh]\nfile = "beam.msh"\n\n[[support]]\ngroup = "root"\ncomponents = ["all"]\n\n'
+                     f'[[load]]\ngroup = "tip"\nforce = [0.0, "1e-6*t", 0.0]\n\n{extra}\n[steps]\n{steps}\n')
+    return scene
+
+
+@pytest.mark.parametrize("steps,field", [
+    ("values = []", "steps.values"),
+    ("values = [0.5, 1.0]\nend = 2.0", "steps.end"),
+    ("values = [0.5, 1.0]\ncount = 4", "steps.count"),
+    ("count = 4", "steps.count"),
+    ("values = [0.5, inf]", "steps.values"),
+    ("values = [nan]", "steps.values"),
+    ("end = inf", "steps.end"),
+    ("end = -1.0", "steps.end"),
+])
+def test_bad_steps_tables(tmp_path, steps, field):
+    scene = _beam_scene(tmp_path, steps)
+    res = cli("solve", scene, "--out", tmp_path / "out")
+    check_one_line(res, str(scene), field)
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("ranks", [1, 2])
+def test_negative_seed_network(tmp_path, ranks):
+    if ranks == 2 and not MPIEXEC.exists():
+        pytest.skip("no mpiexec")
+    res = cli("network", "--preset", "tiny", "--seed", "-1", "-o", tmp_path / "n.msh", ranks=ranks)
+    assert res.returncode == 2 and "Traceback" not in res.stderr
+    assert "--seed" in res.stderr and "-1" in res.stderr
+    assert not (tmp_path / "n.msh").exists()
+
+
+def test_negative_seed_python_api():
+    from fenics_fibers.errors import InputError
+
+    with pytest.raises(InputError, match="seed = -1"):
+        generate_network(LatticeParameters(cells=3, cell_size=5.0, seed=-1))
+
+
+def _study(tmp_path: Path, body: str) -> Path:
+    path = tmp_path / "study.toml"
+    path.write_text('[study]\npreset = "tiny"\nz = [3.7]\ndiameter = [0.3]\nseeds = [1]\nprobes = [2]\n'
+                    'max_strain = 0.02\nrecord_every = 0.01\nfields = false\n' + body)
+    return path
+
+
+def test_study_control_is_valid(tmp_path):
+    """The study the cases below mutate is itself valid (so each case fails for its own reason)."""
+    from fenics_fibers.scenes.study import load_study
+
+    assert [r.name for r in load_study(_study(tmp_path, "")).runs()] == ["z3.7_d0.3_s1"]
+
+
+@pytest.mark.parametrize("override,field,needle", [
+    ("seeds = [-1]", "study.seeds", "-1"),
+    ("diameter = [0.3, 0.30000001]", "study.diameter", "same run folder"),
+    ("z = [3.7, 3.7]", "study.z", "twice"),
+    ("seeds = [1, 1]", "study.seeds", "twice"),
+    ("model = \"euler\"", "study.model", "euler"),
+    ("element = \"Q7\"", "study.element", "Q7"),
+    ("probe_method = [\"tangnet\"]", "study.probe_method", "tangnet"),
+    ("probes = [-2]", "study.probes", "-2"),
+])
+def test_study_errors_found_before_running(tmp_path, override, field, needle):
+    key = override.split(" =")[0]
+    text = _study(tmp_path, "").read_text()
+    text = "\n".join(override if line.startswith(key + " =") else line for line in text.splitlines())
+    if not any(line.startswith(key + " =") for line in text.splitlines()):
+        text = text.replace("[study]\n", f"[study]\n{override}\n")
+    path = tmp_path / "study.toml"
+    path.write_text(text + "\n")
+    res = cli("study", path, "--out", tmp_path / "out", "--quiet")
+    check_one_line(res, str(path), field, needle)
+    assert not (tmp_path / "out").exists()
+
+
+def test_study_run_time_error_names_the_study_file(tmp_path):
+    """More probes than the tiny network's interior crosslinks: found when the run starts."""
+    path = _study(tmp_path, "").read_text().replace("probes = [2]", "probes = [500]")
+    (tmp_path / "study.toml").write_text(path)
+    res = cli("study", tmp_path / "study.toml", "--out", tmp_path / "out", "--quiet", "--no-figures")
+    line = check_one_line(res, str(tmp_path / "study.toml"), "probes = 500", "z3.7_d0.3_s1")
+    assert "interior crosslinks" in line
+    assert not (tmp_path / "out" / "summary").exists()
+
+
+def test_study_negative_seed_two_ranks(tmp_path):
+    if not MPIEXEC.exists():
+        pytest.skip("no mpiexec")
+    path = tmp_path / "study.toml"
+    path.write_text(_study(tmp_path, "").read_text().replace("seeds = [1]", "seeds = [-1]"))
+    res = cli("study", path, "--out", tmp_path / "out", "--quiet", ranks=2)
+    check_one_line(res, str(path), "study.seeds", "-1")
+    assert not (tmp_path / "out").exists()

@@ -55,6 +55,8 @@ def summarize_study(study: Any, out: str | Path) -> dict[str, int]:
     """Write the summary tables of the completed runs; returns row counts per table."""
     out = Path(out)
     runs = collect_runs(study, out)
+    if not runs:  # no complete run: write no (empty) tables
+        return {}
     folder = ResultFolder(out / "summary")
     keys = lambda r: {"run": r["run"], "z": r["z"], "diameter_um": r["diameter"], "seed": r["seed"]}  # noqa: E731
     g_rows = [{**keys(r), **row} for r in runs for row in r["global"]]

@@ -112,6 +112,8 @@ class LatticeParameters:
         need(np.isfinite(self.min_fiber_length) and self.min_fiber_length >= 0, "min_fiber_length",
              self.min_fiber_length, "minimum fiber length must be >= 0 um")
         need(self.z_tolerance > 0, "z_tolerance", self.z_tolerance, "tolerance must be positive")
+        need(isinstance(self.seed, (int, np.integer)) and not isinstance(self.seed, bool)
+             and 0 <= self.seed < 2**63, "seed", self.seed, "the random seed must be an integer in [0, 2^63)")
         if not callable(self.radius):
             r = np.asarray(self.radius, dtype=np.float64)
             need(bool(np.all(np.isfinite(r)) and np.all(r > 0)) and r.size > 0, "radius",

@@ -26,7 +26,8 @@ from fenics_fibers.problem import COMPONENTS, Constraint, NodalLoad
 from fenics_fibers.scenes.expressions import compile_expression
 from fenics_fibers.scenes.schema import DESCENT_KEYS, Checker, read_toml, solver_from_table
 
-__all__ = ["Scene", "SupportSpec", "LoadSpec", "load_scene", "parse_scene", "run_scene", "save_failure"]
+__all__ = ["Scene", "SupportSpec", "LoadSpec", "load_scene", "parse_scene", "parse_steps", "run_scene",
+           "save_failure"]
 
 _COMPONENT_SETS = {"all": list(COMPONENTS), "displacements": ["ux", "uy", "uz"], "rotations": ["rx", "ry", "rz"]}
 
@@ -92,6 +93,55 @@ _SOLVER_KEYS = {
     "initial_step": float, "min_step": float, "max_step": float, "fallback": str, "predictor": str,
     "check_stability": bool, "rescue": float, **{k: t for k, (_, t) in DESCENT_KEYS.items()},
 }
+
+
+def parse_steps(steps_t: dict[str, Any], file: object = None) -> list[float]:
+    """The recorded load values of a checked ``[steps]`` table.
+
+    Args:
+        steps_t: The table: ``values = [...]``, or ``end`` (and ``count``, default 10).
+        file: The file named in the messages.
+
+    Returns:
+        The load values (dimensionless load parameter t), finite and increasing from 0.
+
+    Raises:
+        SceneError: Both forms given, an empty list, a non-number, a non-finite or
+            non-increasing value, ``count`` without ``end``, ``count`` < 1.
+    """
+    if "values" in steps_t:
+        extra = [k for k in ("end", "count") if k in steps_t]
+        if extra:
+            raise SceneError("give steps.values or steps.end (and steps.count), not both", file=file,
+                             field=f"steps.{extra[0]}", value=steps_t[extra[0]])
+        if not steps_t["values"]:
+            raise SceneError("need at least one load step", file=file, field="steps.values", value=[])
+        for v in steps_t["values"]:
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise SceneError("load steps must be numbers", file=file, field="steps.values", value=v)
+        steps = [float(v) for v in steps_t["values"]]
+    elif "end" in steps_t:
+        n = int(steps_t.get("count", 10))
+        if n < 1:
+            raise SceneError("need at least one step", file=file, field="steps.count", value=n)
+        end = float(steps_t["end"])
+        if not (np.isfinite(end) and end > 0):
+            raise SceneError("the last load value must be a finite number > 0", file=file, field="steps.end",
+                             value=end)
+        steps = [float(v) for v in np.linspace(0.0, end, n + 1)[1:]]
+    elif "count" in steps_t:
+        raise SceneError("steps.count needs steps.end (the last load value)", file=file, field="steps.count",
+                         value=steps_t["count"])
+    else:
+        raise SceneError("give steps.values = [...] or steps.end (and steps.count)", file=file, field="steps")
+    prev = 0.0
+    for v in steps:
+        if not np.isfinite(v):
+            raise SceneError("load steps must be finite", file=file, field="steps.values", value=v)
+        if not v > prev:
+            raise SceneError("load steps must increase from 0", file=file, field="steps.values", value=v)
+        prev = v
+    return steps
 
 
 def parse_scene(data: dict[str, Any], source: str | os.PathLike | None = None) -> Scene:
@@ -168,24 +218,7 @@ def parse_scene(data: dict[str, Any], source: str | os.PathLike | None = None) -
                 raise SceneError("expected 3 components", file=file, field=f"{where}.{key}", value=v)
             vecs.append([compile_expression(c, f"{where}.{key}[{j}]", file) for j, c in enumerate(v)])
         loads.append(LoadSpec(ld["group"], vecs[0], vecs[1]))
-    steps_t = ck.table(data["steps"], "steps", {"values": list, "end": float, "count": int})
-    if "values" in steps_t:
-        steps = [float(v) for v in steps_t["values"]]
-        for v in steps_t["values"]:
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise SceneError("load steps must be numbers", file=file, field="steps.values", value=v)
-    elif "end" in steps_t:
-        n = int(steps_t.get("count", 10))
-        if n < 1:
-            raise SceneError("need at least one step", file=file, field="steps.count", value=n)
-        steps = list(np.linspace(0.0, float(steps_t["end"]), n + 1)[1:])
-    else:
-        raise SceneError("give steps.values = [...] or steps.end (and steps.count)", file=file, field="steps")
-    prev = 0.0
-    for v in steps:
-        if not v > prev:
-            raise SceneError("load steps must increase from 0", file=file, field="steps.values", value=v)
-        prev = v
+    steps = parse_steps(ck.table(data["steps"], "steps", {"values": list, "end": float, "count": int}), file)
     solver = ck.table(data.get("solver", {}), "solver", _SOLVER_KEYS)
     solver_from_table(solver, file)  # checked now, not at the first snap
     out = ck.table(data.get("output", {}), "output", {"fields": bool, "groups": list})

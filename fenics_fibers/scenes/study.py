@@ -143,7 +143,74 @@ def parse_study(data: dict[str, Any], source: object = None) -> Study:
         record_strains(study.max_strain, study.record_every)
     except Exception as exc:
         raise SceneError(str(exc), file=file, field="study.max_strain") from None
+    _check_runs(study, file)
     return study
+
+
+def _check_runs(study: Study, file: object) -> None:
+    """Check now what each run would only find at run time: the network parameters of every
+    (z, seed), the model, element and probe options, and that no two runs share a folder.
+
+    Raises:
+        SceneError: Naming the study file and the key.
+    """
+    from fenics_fibers.errors import InputError
+    from fenics_fibers.network import LatticeParameters, preset
+    from fenics_fibers.physics.models import MODELS
+
+    if study.model not in MODELS:
+        raise SceneError(f"unknown model (use {', '.join(MODELS)})", file=file, field="study.model",
+                         value=study.model)
+    from fenics_fibers.physics.beam import Discretisation
+
+    try:
+        Discretisation.parse(study.element)
+    except Exception:
+        raise SceneError("expected P1P1, P2P1, P2P2 or e.g. P2P1-q2", file=file, field="study.element",
+                         value=study.element) from None
+    from fenics_fibers.scenes.probes import PROBE_METHODS
+
+    for m in study.probe_method:
+        if m not in PROBE_METHODS:
+            raise SceneError(f"unknown probe method (use {', '.join(PROBE_METHODS)})", file=file,
+                             field="study.probe_method", value=m)
+    for p in study.probes:
+        if isinstance(p, bool) or not isinstance(p, int) or p < 0:
+            raise SceneError("expected integer probe counts >= 0", file=file, field="study.probes", value=p)
+    where = {"z": "study.z", "seed": "study.seeds", "radius": "study.diameter"}
+    params = {**preset(study.preset), **study.network}
+    for z in dict.fromkeys(study.z):
+        for seed in dict.fromkeys(study.seeds):
+            for d in dict.fromkeys(study.diameter):
+                try:
+                    LatticeParameters(z=z, seed=seed, **{**params, "radius": d / 2}).validate()
+                except InputError as exc:
+                    key = where.get(exc.field) or (f"network.{exc.field}" if exc.field in study.network
+                                                   else f"study.preset ({exc.field})")
+                    raise SceneError(exc.message, file=file, field=key, value=exc.value) from None
+    for key in ("z", "diameter", "seeds"):
+        vals = getattr(study, key)
+        twice = next((v for i, v in enumerate(vals) if v in vals[:i]), None)
+        if twice is not None:
+            raise SceneError(f"{twice!r} is listed twice", file=file, field=f"study.{key}", value=vals)
+    seen: dict[str, StudyRun] = {}
+    for run in study.runs():
+        other = seen.setdefault(run.name, run)
+        if other is not run:
+            k = next(k for k in ("z", "diameter", "seed") if getattr(other, k) != getattr(run, k))
+            key = "seeds" if k == "seed" else k
+            raise SceneError(f"{getattr(other, k)!r} and {getattr(run, k)!r} map to the same run folder "
+                             f"{run.name}", file=file, field=f"study.{key}", value=getattr(study, key))
+
+
+def _run_error(study: Study, run: StudyRun, exc: Exception) -> Exception:
+    """An input error found while running ``run``, naming the study file when the error
+    names no file itself (one that names the run's network file is kept as it is)."""
+    from fenics_fibers.errors import InputError
+
+    if isinstance(exc, InputError) and exc.file is None:
+        return SceneError(f"run {run.name}: {exc.message}", file=study.source, field=exc.field, value=exc.value)
+    return exc
 
 
 def load_study(path: str | os.PathLike) -> Study:
@@ -308,6 +375,7 @@ def run_study(study: Study, out_dir: str | os.PathLike, comm: Any = None, quiet:
             status.append(_run_one(study, run, out, log, group))
             log(f"{run.name}: {status[-1]['status']} ({status[-1]['time']:.0f} s)")
         except Exception as exc:  # keep the other runs going; report at the end
+            exc = _run_error(study, run, exc)
             status.append({"run": run.name, "status": f"failed: {exc}", "time": 0.0})
             log(f"{run.name}: FAILED: {exc}")
             error = error or exc
