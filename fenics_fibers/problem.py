@@ -206,12 +206,18 @@ class StaticProblem:
 
     # ------------------------------------------------------------------ load
     def set_load(self, lam: float) -> None:
-        """Set the load parameter: prescribed values and nodal loads."""
+        """Set the load parameter: prescribed values and nodal loads.
+
+        Every value is computed before anything changes, so a value function that raises
+        (e.g. a scene expression outside its domain) leaves the problem at its old load.
+        """
+        values = [b.constraint.value_at(lam) for b in self._bcs]
+        fext = self.external_force(lam)
         self.lam = float(lam)
         g = self._g
-        for b in self._bcs:
-            g[b.dofs] = self._g_base[b.dofs] + b.constraint.value_at(lam)
-        self._fext = self.external_force(lam)
+        for b, v in zip(self._bcs, values):
+            g[b.dofs] = self._g_base[b.dofs] + v
+        self._fext = fext
 
     def hold_current(self) -> None:
         """Take the current unknown as the base of every ``hold`` constraint."""

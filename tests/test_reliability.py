@@ -241,3 +241,59 @@ def test_study_negative_seed_two_ranks(tmp_path):
     res = cli("study", path, "--out", tmp_path / "out", "--quiet", ranks=2)
     check_one_line(res, str(path), "study.seeds", "-1")
     assert not (tmp_path / "out").exists()
+
+
+# ------------------------------------------------------------- 4. expressions
+@pytest.mark.parametrize("expr,needle", [
+    ("1e-6/t", "t = 0"),                      # fails at t = 0 (the start of every run)
+    ("1e-6*log(t)", "t = 0"),
+    ("1e-6*(t - 0.6)**0.5", "complex"),       # complex past 0.6
+    ("1e-6*sqrt(0.6 - t)", "t = 0.6"),        # math domain error past 0.6 (first sample past it)
+    ("1e-6*sin(t, t)", "sin() takes 1 argument"),
+    ("1e-6*max(t)", "max() takes at least 2"),
+    ("exp(1000*t)", "t = "),                  # overflow
+    ("1e-6*abs((t - 2)**0.5)", "complex"),    # a complex value hidden by abs
+    ("1e-6*(t - 0.25)/(t - 0.25)", "t = 0.25"),  # 0/0 at a sample inside the first interval
+])
+def test_expressions_checked_at_every_load_value(tmp_path, expr, needle):
+    scene = _beam_scene(tmp_path, "values = [0.5, 1.0]").read_text().replace('"1e-6*t"', f'"{expr}"')
+    (tmp_path / "scene.toml").write_text(scene)
+    res = cli("solve", tmp_path / "scene.toml", "--out", tmp_path / "out")
+    line = check_one_line(res, str(tmp_path / "scene.toml"), "load[0].force[1]", expr, needle)
+    assert "Traceback" not in line
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("value", ["inf", "nan", "-inf"])
+def test_non_finite_number_in_a_load(tmp_path, value):
+    scene = _beam_scene(tmp_path, "values = [1.0]").read_text().replace('"1e-6*t"', value)
+    (tmp_path / "scene.toml").write_text(scene)
+    res = cli("solve", tmp_path / "scene.toml", "--out", tmp_path / "out")
+    check_one_line(res, str(tmp_path / "scene.toml"), "load[0].force[1]", "finite")
+    assert not (tmp_path / "out").exists()
+
+
+def test_expression_control_runs(tmp_path):
+    """The scene the cases above mutate solves (exit 0), so each case fails for its own reason."""
+    scene = _beam_scene(tmp_path, "values = [0.5, 1.0]")
+    res = cli("solve", scene, "--out", tmp_path / "out")
+    assert res.returncode == 0, res.stderr
+    assert json.loads((tmp_path / "out" / "meta.json").read_text())["status"] == "complete"
+
+
+def test_expression_failing_mid_run_marks_the_run_failed(tmp_path):
+    """An expression that only fails at a load the pre-check did not sample ends the run like
+    any other failure: SceneError naming key and t, meta.json "failed", last converged state kept."""
+    from fenics_fibers.errors import SceneError
+    from fenics_fibers.scenes.scene import load_scene, run_scene
+
+    scene = _beam_scene(tmp_path, "values = [0.5]").read_text().replace('"1e-6*t"', '"1e-6*sqrt(0.7 - t)"')
+    (tmp_path / "scene.toml").write_text(scene)
+    sc = load_scene(tmp_path / "scene.toml")  # checked up to t = 0.5: fine
+    sc.steps = [0.5, 1.0]                     # now the run goes past 0.7
+    with pytest.raises(SceneError, match=r"load\[0\]\.force\[1\].*sqrt\(0\.7 - t\).*fails at t = 0\.[789]"):
+        run_scene(sc, tmp_path / "out")
+    meta = json.loads((tmp_path / "out" / "meta.json").read_text())
+    assert meta["status"] == "failed" and "sqrt" in meta["error"]
+    assert 0.5 <= meta["last_converged_load"] <= 0.7  # a load the expression is valid at
+    assert (tmp_path / "out" / "last_converged.npz").exists()

@@ -23,7 +23,7 @@ import numpy as np
 from fenics_fibers.errors import FibersError, SceneError
 from fenics_fibers.network.model import Network
 from fenics_fibers.problem import COMPONENTS, Constraint, NodalLoad
-from fenics_fibers.scenes.expressions import compile_expression
+from fenics_fibers.scenes.expressions import check_expressions, compile_expression, visited_loads
 from fenics_fibers.scenes.schema import DESCENT_KEYS, Checker, read_toml, solver_from_table
 
 __all__ = ["Scene", "SupportSpec", "LoadSpec", "load_scene", "parse_scene", "parse_steps", "run_scene",
@@ -219,6 +219,9 @@ def parse_scene(data: dict[str, Any], source: str | os.PathLike | None = None) -
             vecs.append([compile_expression(c, f"{where}.{key}[{j}]", file) for j, c in enumerate(v)])
         loads.append(LoadSpec(ld["group"], vecs[0], vecs[1]))
     steps = parse_steps(ck.table(data["steps"], "steps", {"values": list, "end": float, "count": int}), file)
+    # every expression at every load value the run will visit, before any work starts
+    check_expressions([s.value for s in supports] + [f for ld in loads for f in ld.force + ld.moment],
+                      visited_loads(steps))
     solver = ck.table(data.get("solver", {}), "solver", _SOLVER_KEYS)
     solver_from_table(solver, file)  # checked now, not at the first snap
     out = ck.table(data.get("output", {}), "output", {"fields": bool, "groups": list})
@@ -359,9 +362,18 @@ def run_scene(scene: Scene, out_dir: str | os.PathLike, comm: Any = None) -> lis
     meta = {"scene": scene.source, "mesh": str(scene.mesh), "model": scene.model, "element": scene.element,
             "steps": scene.steps, "versions": package_versions(), "ranks": comm.size}
     out.write_json("meta.json", {**meta, "status": "running"})
+    from fenics_fibers.solver.state import restore, snapshot
+
+    last_good = [snapshot(problem)]  # the last accepted step: what a failure keeps
+
+    def accepted(lam: float) -> None:
+        last_good[0] = snapshot(problem)
+
     try:
-        cont.run(scene.steps, on_record=record)
+        cont.run(scene.steps, on_record=record, on_step=accepted)
     except FibersError as exc:
+        # an expression failing mid-solve can leave a predicted, unconverged state behind
+        restore(problem, last_good[0])
         save_failure(out, problem, meta, exc)
         raise
     out.write_json("meta.json", {**meta, "status": "complete", "counters": cont.counters,
