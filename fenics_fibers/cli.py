@@ -18,7 +18,7 @@ from typing import Any
 
 from fenics_fibers.errors import FibersError, InputError
 
-__all__ = ["main", "build_parser", "register"]
+__all__ = ["main", "build_parser", "register", "add_force_option"]
 
 _COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
 
@@ -89,6 +89,12 @@ def add_radius_options(p: argparse.ArgumentParser, required: bool = False) -> No
     g = p.add_mutually_exclusive_group(required=required)
     g.add_argument("--radius", type=positive(), metavar="R", help="fiber radius in um (e.g. 0.15)")
     g.add_argument("--diameter", type=positive(), metavar="D", help="fiber diameter in um (e.g. 0.3)")
+
+
+def add_force_option(p: argparse.ArgumentParser) -> None:
+    """``--force``: replace the results of an earlier run in ``--out``."""
+    p.add_argument("--force", action="store_true", help="--out already holds results: delete them first "
+                   "(only files fenics-fibers writes; without --force a non-empty --out is refused)")
 
 
 # --------------------------------------------------------------------- network

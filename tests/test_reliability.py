@@ -297,3 +297,117 @@ def test_expression_failing_mid_run_marks_the_run_failed(tmp_path):
     assert meta["status"] == "failed" and "sqrt" in meta["error"]
     assert 0.5 <= meta["last_converged_load"] <= 0.7  # a load the expression is valid at
     assert (tmp_path / "out" / "last_converged.npz").exists()
+
+
+# ------------------------------------------------------------- 6. output folders
+QUICK = ("--max-strain", "0.02", "--record-every", "0.02", "--probes", "0", "--no-progress")
+
+
+def _snapshot(folder: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+@pytest.mark.parametrize("command", ["stretch", "solve", "study", "microrheology"])
+def test_empty_out_is_refused(tmp_path, net, command):
+    path, _ = net
+    args = {"stretch": (path, *QUICK), "solve": (_beam_scene(tmp_path, "values = [1.0]"),),
+            "study": (_study(tmp_path, ""), "--quiet"),
+            "microrheology": ("traces.csv", "--trap-stiffness", "1e-4", "--bead-radius", "1.75",
+                              "--frequency", "2")}[command]
+    before = sorted(os.listdir(tmp_path))
+    res = cli(command, *args, "--out", "", cwd=tmp_path)
+    check_one_line(res, "--out", "empty")
+    assert sorted(os.listdir(tmp_path)) == before
+
+
+def test_out_folder_protection(tmp_path, net):
+    """A rerun into a run's folder is refused without --resume/--force (nothing changes);
+    --force deletes the old results (fields/, stretch.pvd) and keeps files it did not write."""
+    path, _ = net
+    out = tmp_path / "out"
+    assert cli("stretch", path, *QUICK, "--out", out).returncode == 0
+    assert (out / "stretch.pvd").exists() and (out / "fields").is_dir()
+    assert not (out / ".fenics-fibers.lock").exists()  # released
+    (out / "my_notes.md").write_text("mine")
+    before = _snapshot(out)
+    res = cli("stretch", path, *QUICK, "--no-fields", "--out", out)
+    check_one_line(res, str(out), "--out", "--resume", "--force")
+    assert _snapshot(out) == before
+    check_one_line(cli("stretch", path, *QUICK, "--out", out, "--resume", "--force"), "--force", "not both")
+    res = cli("stretch", path, *QUICK, "--no-fields", "--out", out, "--force")
+    assert res.returncode == 0, res.stderr
+    assert not (out / "stretch.pvd").exists() and not (out / "fields").exists()
+    assert (out / "my_notes.md").read_text() == "mine" and "kept 1 entries" in res.stderr
+    assert json.loads((out / "meta.json").read_text())["status"] == "complete"
+
+
+def test_a_live_lock_keeps_a_second_run_out(tmp_path, net):
+    """A second run into a folder a live run holds is refused (was: both exit 0, interleaved logs)."""
+    import socket
+
+    path, _ = net
+    out = tmp_path / "out"
+    out.mkdir()
+    live = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        (out / ".fenics-fibers.lock").write_text(json.dumps({"pid": live.pid, "host": socket.gethostname()}))
+        res = cli("stretch", path, *QUICK, "--out", out, "--force")
+        check_one_line(res, str(out), "another fenics-fibers run", str(live.pid))
+        assert sorted(os.listdir(out)) == [".fenics-fibers.lock"]
+    finally:
+        live.kill()
+        live.wait()
+    # the same lock, its process gone: taken over
+    res = cli("stretch", path, *QUICK, "--out", out)
+    assert res.returncode == 0, res.stderr
+    assert not (out / ".fenics-fibers.lock").exists()
+
+
+def test_a_run_killed_before_its_first_checkpoint_starts_again(tmp_path):
+    from fenics_fibers.io.outdir import claim_output
+
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "meta.json").write_text('{"status": "running"}')
+    (out / "steps.jsonl").write_text("{}\n")
+    with pytest.warns(UserWarning, match="killed before its first checkpoint"):
+        with claim_output(out, comm=None):
+            assert sorted(os.listdir(out)) == [".fenics-fibers.lock"]
+    (out / "meta.json").write_text('{"status": "complete"}')
+    from fenics_fibers.errors import InputError
+
+    with pytest.raises(InputError, match="--resume"):
+        with claim_output(out, comm=None):
+            pass
+
+
+def test_study_folder_rules(tmp_path):
+    """A study resumes its own folder, but refuses a folder holding something else."""
+    study = _study(tmp_path, "")
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "global.csv").write_text("strain\n0\n")
+    res = cli("study", study, "--out", other, "--quiet", "--no-figures")
+    check_one_line(res, str(other), "--force")
+    assert sorted(os.listdir(other)) == ["global.csv"]
+
+
+def test_a_folder_deleted_mid_run_is_an_error(tmp_path):
+    """The run's folder (or its lock) vanishing while it runs ends with an error, not exit 0 with
+    half a result (the fields writer no longer recreates the folder either)."""
+    import shutil
+
+    from fenics_fibers.errors import InputError
+    from fenics_fibers.io.outdir import claim_output
+    from fenics_fibers.io.results import ResultFolder
+
+    out = tmp_path / "out"
+    with pytest.raises(InputError, match="deleted while the run was writing"):
+        with claim_output(out, comm=None):
+            shutil.rmtree(out)
+    folder = ResultFolder(tmp_path / "o2")
+    shutil.rmtree(tmp_path / "o2")
+    network = generate_network(LatticeParameters(cells=3, cell_size=5.0, seed=2))
+    with pytest.raises(InputError, match="deleted while the run was writing"):
+        folder.write_fields("s", 0, 0.0, network, np.zeros((network.num_nodes, 3)), {}, {}, [])
+    assert not (tmp_path / "o2").exists()

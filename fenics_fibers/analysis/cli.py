@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from fenics_fibers.cli import _rank, echo, register
+from fenics_fibers.cli import _rank, add_force_option, echo, register
 from fenics_fibers.errors import InputError
 
 __all__ = ["parse_number"]
@@ -68,6 +68,7 @@ def _microrheology_command(sub: argparse._SubParsersAction) -> None:
                    help="refuse traces sampled more coarsely (default 4)")
     p.add_argument("--out", required=True, metavar="DIR", help="output folder (created if needed)")
     p.add_argument("--no-plot", action="store_true", help="do not write microrheology.png")
+    add_force_option(p)
     p.set_defaults(func=_microrheology)
 
 
@@ -83,8 +84,11 @@ def _microrheology(args: argparse.Namespace) -> int:
     spp = parse_number(args.min_samples_per_period, "--min-samples-per-period", minimum=2.0)
     if _rank() != 0:  # serial analysis; only rank 0 reads and writes
         return 0
-    res = run_microrheology(args.data, args.out, trap_stiffness=kappa, bead_radius=a, frequency=f,
-                            drift_degree=int(d), min_samples_per_period=spp, plot=not args.no_plot)
+    from fenics_fibers.io.outdir import claim_output
+
+    with claim_output(args.out, force=args.force, comm=None, inputs=[args.data]):
+        res = run_microrheology(args.data, args.out, trap_stiffness=kappa, bead_radius=a, frequency=f,
+                                drift_degree=int(d), min_samples_per_period=spp, plot=not args.no_plot)
     names = ", ".join(p.name for p in res["files"].values())
     echo(f"wrote {args.out}: {names} ({len(res['measurements'])} measurements)")
     if not res["beads"]:

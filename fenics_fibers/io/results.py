@@ -210,6 +210,9 @@ class ResultFolder:
         history = [h for h in history if h[1] != rel] + [(float(time_value), rel)]
         if not self.root:
             return history
+        if not self.path.is_dir():  # do not recreate a run folder deleted mid-run (half a result)
+            raise InputError("the output folder was deleted while the run was writing it", file=self.path,
+                             field="--out")
         ensure_dir(self.path / "fields")
         export_network(network, self.path / rel, point_data=point_data, cell_data=cell_data,
                        displacement=displacement)

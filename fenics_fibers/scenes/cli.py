@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from fenics_fibers.cli import add_radius_options, echo, nonzero, positive, radius_from_args, register
+from fenics_fibers.cli import (add_force_option, add_radius_options, echo, nonzero, positive, radius_from_args,
+                               register)
 from fenics_fibers.errors import InputError
 
 __all__: list[str] = []
@@ -103,6 +104,7 @@ def _stretch_command(sub: argparse._SubParsersAction) -> None:
     add_solver_options(p)
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--resume", action="store_true", help="continue a killed run from its checkpoint")
+    add_force_option(p)
     p.add_argument("--checkpoint-every", type=positive(float, allow_zero=True), default=600.0, metavar="SECONDS",
                    help="also checkpoint between records after this much wall time (default 600 s; 0: every step)")
     p.set_defaults(func=_stretch)
@@ -128,15 +130,18 @@ def _stretch(args: argparse.Namespace) -> int:
                           element=args.element, E=args.E, nu=args.nu, radius=radius_from_args(args), probes=probes,
                           fields=not args.no_fields, newton=newton_from_args(args),
                           descent=descent_from_args(args))
+    from fenics_fibers.io.outdir import claim_output
+
     test = TensileTest(net, opts, source=args.network)
-    with Progress(abs(test.strains[-1]), "stretch", enabled=not args.no_progress) as bar:
-        try:
+    try:
+        with claim_output(args.out, resume=args.resume, force=args.force, inputs=[args.network]), \
+                Progress(abs(test.strains[-1]), "stretch", enabled=not args.no_progress) as bar:
             rows = test.run(args.out, resume=args.resume, checkpoint_every=args.checkpoint_every,
                             progress=lambda lam, c: bar.update(abs(lam), f"strain {lam:.4f}  steps {c['steps']}  "
                                                                f"newton {c['newton_iterations']}  "
                                                                f"fallbacks {c['fallbacks']}"))
-        finally:
-            test.close()
+    finally:
+        test.close()
     from fenics_fibers.analysis.curves import critical_strain
 
     eps = critical_strain(rows)
@@ -154,14 +159,18 @@ def _solve_command(sub: argparse._SubParsersAction) -> None:
                        "writes nodes.csv, reactions.csv, energies.csv, fields and a step log.")
     p.add_argument("scene", help="scene file (.toml)")
     p.add_argument("--out", required=True, help="output folder")
+    add_force_option(p)
     p.set_defaults(func=_solve)
 
 
 def _solve(args: argparse.Namespace) -> int:
     from fenics_fibers.scenes.scene import load_scene, run_scene
 
+    from fenics_fibers.io.outdir import claim_output
+
     scene = load_scene(args.scene)
-    rows = run_scene(scene, args.out)
+    with claim_output(args.out, force=args.force, inputs=[args.scene, scene.mesh]):
+        rows = run_scene(scene, args.out)
     echo(f"done: {len(rows)} steps, final energy {rows[-1]['U_total']:.6g} uN um; results in {args.out}")
     return 0
 
@@ -176,6 +185,7 @@ def _study_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument("study", help="study file (.toml)")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    add_force_option(p)
     p.add_argument("--no-figures", action="store_true", help="tables only")
     p.add_argument("--report-only", action="store_true",
                    help="run nothing: write the tables and figures of the runs already complete in --out "
@@ -200,7 +210,10 @@ def _study(args: argparse.Namespace) -> int:
             status = [{"run": r.name, "status": "complete" if r.name in done else "not complete (left out)"}
                       for r in study.runs()]
     else:
-        status = run_study(study, args.out, quiet=args.quiet)
+        from fenics_fibers.io.outdir import claim_output
+
+        with claim_output(args.out, force=args.force, study=True, inputs=[args.study]):
+            status = run_study(study, args.out, quiet=args.quiet)
     if _is_root():
         if not args.no_figures:
             try:
