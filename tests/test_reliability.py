@@ -411,3 +411,95 @@ def test_a_folder_deleted_mid_run_is_an_error(tmp_path):
     with pytest.raises(InputError, match="deleted while the run was writing"):
         folder.write_fields("s", 0, 0.0, network, np.zeros((network.num_nodes, 3)), {}, {}, [])
     assert not (tmp_path / "o2").exists()
+
+
+# ------------------------------------------------------------- 7. meaningless results
+def _probe_cases(network):
+    from fenics_fibers.scenes.probes import central_nodes
+
+    top = int(network.groups["top"][0])
+    side = int(np.setdiff1d(network.groups["x0"], np.concatenate([network.groups["bottom"],
+                                                                   network.groups["top"]]))[0])
+    bottom = int(network.groups["bottom"][0])
+    inner = [int(n) for n in central_nodes(network, 2)]
+    return top, side, bottom, inner
+
+
+@pytest.mark.parametrize("case", ["top", "side", "bottom", "twice", "no method", "empty nodes",
+                                  "method twice"])
+def test_meaningless_probes_are_refused(tmp_path, net, case):
+    path, network = net
+    top, side, bottom, inner = _probe_cases(network)
+    args = {"top": ["--probe-nodes", f"{inner[0]},{top}"], "side": ["--probe-nodes", str(side)],
+            "bottom": ["--probe-nodes", str(bottom)],  # held in y by the stretching support
+            "twice": ["--probe-nodes", f"{inner[0]},{inner[1]},{inner[0]}"],
+            "no method": ["--probe-method", ","], "empty nodes": ["--probe-nodes", ","],
+            "method twice": ["--probe-method", "tangent,tangent"]}[case]
+    needle = {"top": f"probe_nodes = {top}", "side": f"probe_nodes = {side}",
+              "bottom": f"probe_nodes = {bottom}",
+              "twice": f"probe_nodes = {inner[0]}", "no method": "probe_method", "empty nodes": "probe_nodes",
+              "method twice": "probe_method = 'tangent'"}[case]
+    quick = [a for a in QUICK if a not in ("--probes", "0")]
+    res = cli("stretch", path, *quick, *args, "--out", tmp_path / "out")
+    check_one_line(res, needle)
+    assert not (tmp_path / "out").exists()
+
+
+def test_probes_control_runs(tmp_path, net):
+    """Two interior probe nodes: the run the cases above mutate succeeds, k > 0 and not 1.0."""
+    from fenics_fibers.io.results import read_csv
+
+    path, network = net
+    _, _, _, inner = _probe_cases(network)
+    quick = [a for a in QUICK if a not in ("--probes", "0")]
+    res = cli("stretch", path, *quick, "--probe-nodes", f"{inner[0]},{inner[1]}", "--out", tmp_path / "out")
+    assert res.returncode == 0, res.stderr
+    rows = read_csv(tmp_path / "out" / "probes.csv")
+    assert len(rows) == 2 * 2 * 2  # 2 nodes x 2 directions x 2 strains
+    assert all(float(r["k_uN_per_um"]) > 0 and float(r["k_uN_per_um"]) != 1.0 for r in rows)
+
+
+def _traces(path: Path, trap, bead, f: float = 2.0, n: int = 400, span: float = 5.0) -> Path:
+    t = np.linspace(0.0, span, n, endpoint=False)
+    w = 2 * np.pi * f
+    tr = trap(t, w) * np.ones_like(t)
+    bd = bead(t, w) * np.ones_like(t)
+    rows = "".join(f"{a:.17g},{b:.17g},{c:.17g}\n" for a, b, c in zip(t, tr, bd))
+    path.write_text("time_s,trap_um,bead_um\n" + rows)
+    return path
+
+
+MR = ("--trap-stiffness", "1e-4", "--bead-radius", "1.75", "--frequency", "2")
+
+
+@pytest.mark.parametrize("case,field", [
+    ("constant bead", "bead_um"),
+    ("constant trap", "trap_um"),
+    ("zero trap", "trap_um"),
+    ("zero bead", "bead_um"),
+    ("stuck bead", "bead_um"),   # moves 1e-8 of the trap: G set by round-off
+])
+def test_degenerate_microrheology_traces(tmp_path, case, field):
+    trap = {"constant trap": lambda t, w: 3.0, "zero trap": lambda t, w: 0.0}.get(
+        case, lambda t, w: 0.1 * np.cos(w * t))
+    bead = {"constant bead": lambda t, w: 2.0, "zero bead": lambda t, w: 0.0,
+            "stuck bead": lambda t, w: 1.0 + 1e-9 * np.cos(w * t - 0.3)}.get(
+        case, lambda t, w: 0.05 * np.cos(w * t - 0.3))
+    data = _traces(tmp_path / "d.csv", trap, bead)
+    res = cli("microrheology", data, *MR, "--out", tmp_path / "out", "--no-plot")
+    check_one_line(res, str(data), field)
+    assert not (tmp_path / "out").exists()
+
+
+def test_microrheology_control_and_negative_modulus_flag(tmp_path):
+    """A clean trace gives G > 0 silently; a bead moving more than the trap (G' < 0) is flagged."""
+    from fenics_fibers.io.results import read_csv
+
+    ok = _traces(tmp_path / "ok.csv", lambda t, w: 0.1 * np.cos(w * t),
+                 lambda t, w: 0.05 * np.cos(w * t - 0.3))
+    res = cli("microrheology", ok, *MR, "--out", tmp_path / "o1", "--no-plot")
+    assert res.returncode == 0 and "warning" not in res.stderr, res.stderr
+    assert float(read_csv(tmp_path / "o1" / "measurements.csv")[0]["G_Pa"]) > 0
+    neg = _traces(tmp_path / "neg.csv", lambda t, w: 0.1 * np.cos(w * t), lambda t, w: 0.2 * np.cos(w * t))
+    res = cli("microrheology", neg, *MR, "--out", tmp_path / "o2", "--no-plot")
+    assert res.returncode == 0 and "negative modulus" in res.stderr, res.stderr

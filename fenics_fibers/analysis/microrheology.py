@@ -479,6 +479,14 @@ def analyse_measurement(time_s: npt.ArrayLike, trap_um: npt.ArrayLike, bead_um: 
     kw = dict(min_samples_per_period=min_samples_per_period, file=file)
     trap = fit_harmonic(time_s, trap_um, frequency, drift_degree, name="trap_um" + where, **kw)
     bead = fit_harmonic(time_s, bead_um, frequency, drift_degree, name="bead_um" + where, **kw)
+    for fit, signal, what in ((trap, trap_um, "trap"), (bead, bead_um, "bead")):
+        # a constant (or all-zero) signal fits an amplitude of round-off size, which Eq. 1
+        # turns into moduli of 1e16 Pa or -c: refuse it rather than report it
+        scale = float(np.max(np.abs(np.asarray(signal, dtype=np.float64)))) if np.size(signal) else 0.0
+        if not fit.amplitude_um > 1e-9 * scale or fit.amplitude_um == 0.0:
+            raise TraceFileError(f"the {what} signal does not oscillate (constant: fitted amplitude "
+                                 f"{fit.amplitude_um:.3g} um); G is undefined", file=file,
+                                 field=f"{what}_um" + where, value=fit.amplitude_um)
     if not trap.snr > min_trap_snr:
         raise TraceFileError(f"the trap does not oscillate at {trap.frequency_hz:g} Hz (amplitude "
                              f"{trap.amplitude_um:.3g} +- {trap.amplitude_se_um:.3g} um); "
@@ -490,8 +498,18 @@ def analyse_measurement(time_s: npt.ArrayLike, trap_um: npt.ArrayLike, bead_um: 
     if bead.snr < 3.0:
         warnings.warn(f"{key.label()}: bead amplitude {bead.amplitude_um:.3g} um is within 3 standard errors "
                       "of zero; G is unreliable", stacklevel=2)
+    if bead.amplitude_um < 1e-6 * trap.amplitude_um:
+        ratio = trap.amplitude_um / bead.amplitude_um
+        raise TraceFileError(f"the bead moves {ratio:.3g} times less than the trap: G would be set by "
+                             "round-off; is the bead stuck or the column wrong?",
+                             file=file, field="bead_um" + where, value=bead.amplitude_um)
     c = kappa / (6.0 * math.pi * a)
     g = c * (trap.phasor / bead.phasor - 1.0)
+    if g.real < 0 or g.imag < 0:
+        warnings.warn(f"{key.label() or 'measurement'}: G' = {g.real * PA_PER_MPA:.3g} Pa, G'' = "
+                      f"{g.imag * PA_PER_MPA:.3g} Pa: a negative modulus is not the response of a passive "
+                      "medium (bead moving more than the trap, or leading it); check the traces",
+                      stacklevel=2)
     se_re, se_im = _modulus_se(trap, bead, c)
     return MeasurementResult(key=key, trap=trap, bead=bead, trap_stiffness=kappa, bead_radius=a,
                              modulus_MPa=complex(g), storage_se_MPa=se_re, loss_se_MPa=se_im)

@@ -117,7 +117,7 @@ def _stretch(args: argparse.Namespace) -> int:
 
     net = read_network(args.network)
     nodes = None
-    if args.probe_nodes:
+    if args.probe_nodes is not None:
         try:
             nodes = [int(v) for v in args.probe_nodes.split(",") if v.strip()]
         except ValueError:

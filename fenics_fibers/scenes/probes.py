@@ -73,6 +73,26 @@ class ProbeOptions:
                 raise InputError("probe direction must be x, y or z", field="probe_directions", value=d)
         if self.count < 0:
             raise InputError("need a non-negative number of probes", field="probes", value=self.count)
+        active = self.count > 0 or self.nodes is not None
+        if active and not len(self.methods):
+            raise InputError("no probe method given: nothing would be measured (use "
+                             f"{', '.join(PROBE_METHODS)})", field="probe_method", value=list(self.methods))
+        if active and not len(self.directions):
+            raise InputError("no probe direction given: nothing would be measured", field="probe_directions",
+                             value=list(self.directions))
+        if self.nodes is not None:
+            nodes = list(self.nodes)
+            if not nodes:
+                raise InputError("the list of probe nodes is empty", field="probe_nodes", value=nodes)
+            twice = next((n for i, n in enumerate(nodes) if n in nodes[:i]), None)
+            if twice is not None:
+                raise InputError("probe node listed twice (it would be reported twice)", field="probe_nodes",
+                                 value=twice)
+        for name, fld in (("methods", "probe_method"), ("directions", "probe_directions")):
+            vals = list(getattr(self, name))
+            twice = next((v for i, v in enumerate(vals) if v in vals[:i]), None)
+            if twice is not None:
+                raise InputError("listed twice", field=fld, value=twice)
         if not self.displacement > 0 or not self.force_amplitude > 0:
             raise InputError("probe amplitudes must be positive (um)", field="probe_displacement",
                              value=self.displacement)
@@ -152,9 +172,30 @@ class LocalProbes:
         else:
             self.nodes = central_nodes(net, o.count)
         self.constraints = probe_constraints(self.supports, self.base)
+        self._check_not_held(net)
         self.problem = StaticProblem(self.stretch.system, self.constraints)
         self.factorizations = 0
         self.newton_iterations = 0
+
+    def _check_not_held(self, net: Network) -> None:
+        """Refuse a probe along a component the probe's supports hold (k would be the
+        identity row's 1.0 and the fold change 1.0 at every strain).
+
+        Raises:
+            InputError: Naming the node, the direction and the group that holds it.
+        """
+        comp = {"ux": 0, "uy": 1, "uz": 2, 0: 0, 1: 1, 2: 2}
+        for c in self.constraints:
+            held = {comp[k] for k in c.components if k in comp}
+            if not held:
+                continue
+            nodes = c.nodes if c.nodes is not None else net.groups.get(c.group, np.zeros(0, dtype=np.int64))
+            for n in self.nodes[np.isin(self.nodes, nodes)]:
+                for d in self.options.directions:
+                    if _DIRS[d] in held:
+                        raise InputError(f"probe node {int(n)} is held in {d} by the probe's supports "
+                                         f"({c.group}): its stiffness would be meaningless; choose an "
+                                         "interior node", field="probe_nodes", value=int(n))
 
     def _continuation(self, problem: StaticProblem) -> Continuation:
         return Continuation(problem, self.newton, ContinuationOptions(initial_step=1.0 / self.options.substeps,
