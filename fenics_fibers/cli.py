@@ -76,11 +76,14 @@ def nonzero(kind: type = float) -> Callable[[str], Any]:
 
 
 def radius_from_args(args: argparse.Namespace) -> float | None:
-    """Fiber radius in um from ``--radius`` or ``--diameter`` (both in um)."""
+    """Fiber radius in um from ``--radius`` or ``--diameter`` (both in um), checked by the
+    length rule of :mod:`fenics_fibers.units` (``--force-units`` turns it into a warning)."""
+    from fenics_fibers.units import check_length
+
     if getattr(args, "radius", None) is not None:
-        return float(args.radius)
+        return check_length(float(args.radius), "fiber radius", field="--radius")
     if getattr(args, "diameter", None) is not None:
-        return 0.5 * float(args.diameter)
+        return 0.5 * check_length(float(args.diameter), "fiber diameter", field="--diameter")
     return None
 
 
@@ -211,6 +214,10 @@ def build_parser() -> argparse.ArgumentParser:
     _load_commands()
     for add in _COMMANDS:
         add(sub)
+    for p in sub.choices.values():
+        p.add_argument("--force-units", action="store_true",
+                       help="accept lengths outside their plausible range in um (a warning instead of an "
+                       "error; e.g. --diameter 300 meant as um)")
     return parser
 
 
@@ -235,6 +242,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     warnings.formatwarning = _format_warning
     parser = build_parser()
     args = parser.parse_args(argv)
+    from fenics_fibers.units import set_force_units
+
+    set_force_units(getattr(args, "force_units", False))
     try:
         return int(args.func(args) or 0)
     except FibersError as exc:

@@ -503,3 +503,102 @@ def test_microrheology_control_and_negative_modulus_flag(tmp_path):
     neg = _traces(tmp_path / "neg.csv", lambda t, w: 0.1 * np.cos(w * t), lambda t, w: 0.2 * np.cos(w * t))
     res = cli("microrheology", neg, *MR, "--out", tmp_path / "o2", "--no-plot")
     assert res.returncode == 0 and "negative modulus" in res.stderr, res.stderr
+
+
+# ------------------------------------------------------------- 2. lengths (units)
+@pytest.mark.parametrize("args,needle", [
+    (["--diameter", "300"], "--diameter = 300.0"),     # nm typed as um (was: ran, 131.7 MPa)
+    (["--radius", "150"], "--radius = 150.0"),
+    (["--radius", "1e-5"], "--radius = 1e-05"),          # m-ish
+    (["--probe-displacement", "200"], "probe_displacement = 200.0"),
+])
+def test_implausible_cli_lengths_stretch(tmp_path, net, args, needle):
+    path, _ = net
+    res = cli("stretch", path, *QUICK, *args, "--out", tmp_path / "out")
+    line = check_one_line(res, needle, "plausible", "--force-units")
+    assert "nanometres" in line or "metres" in line
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--diameter", "300"], "--diameter = 300.0"),     # was: wrote a file that info then refused
+    (["--cell-size", "5000"], "cell_size = 5000.0"),
+    (["--cells", "3", "--cell-size", "0.05"], "cell_size = 0.05"),
+])
+def test_implausible_cli_lengths_network(tmp_path, args, needle):
+    res = cli("network", "--preset", "tiny", *args, "-o", tmp_path / "n.msh")
+    check_one_line(res, needle, "plausible")
+    assert not (tmp_path / "n.msh").exists()
+
+
+def test_force_units_overrides_with_a_warning(tmp_path, net):
+    path, _ = net
+    res = cli("stretch", path, *QUICK, "--radius", "0.0008", "--force-units", "--out", tmp_path / "out")
+    assert res.returncode == 0, res.stderr
+    assert "warning" in res.stderr and "--force-units" in res.stderr
+    res = cli("stretch", path, *QUICK, "--radius", "0.0008", "--out", tmp_path / "out2")
+    check_one_line(res, "--radius = 0.0008")
+
+
+@pytest.mark.parametrize("scale,needle", [(1e-3, "metres"), (1e3, "nanometres")])
+def test_coordinate_files_in_mm_or_nm(tmp_path, net, scale, needle):
+    """The 15 um network written in mm (0.015) or in nm (15000), radii scaled alike."""
+    _, network = net
+    bad = Network(network.nodes * scale, network.elements, network.element_fiber,
+                  network.fiber_radius * scale, network.box * scale, network.groups)
+    path = tmp_path / "scaled.vtu"
+    export_network(bad, path)
+    line = check_one_line(cli("info", path), str(path), "plausible", needle)
+    assert "box size" in line or "radius" in line
+    res = cli("info", path, "--force-units")
+    assert res.returncode == 0, res.stderr  # an expert may mean it
+
+
+@pytest.mark.parametrize("key,value,field", [
+    ("radius", "150.0", "mesh.radius"), ("diameter", "300.0", "mesh.diameter"),
+    ("radius", "1e-6", "mesh.radius"),
+])
+def test_implausible_scene_lengths(tmp_path, key, value, field):
+    scene = _beam_scene(tmp_path, "values = [1.0]")
+    scene.write_text(scene.read_text().replace('file = "beam.msh"', f'file = "beam.msh"\n{key} = {value}'))
+    res = cli("solve", scene, "--out", tmp_path / "out")
+    check_one_line(res, str(scene), field, "plausible")
+    assert not (tmp_path / "out").exists()
+
+
+def test_implausible_section_radius(tmp_path):
+    scene = _beam_scene(tmp_path, "values = [1.0]", extra="[[section]]\nradius = 100.0\n")
+    res = cli("solve", scene, "--out", tmp_path / "out")
+    check_one_line(res, str(scene), "section[0].radius", "plausible")
+
+
+@pytest.mark.parametrize("override,field", [
+    ("diameter = [300]", "study.diameter"),            # was: not checked at all
+    ("diameter = [0.3, 100]", "study.diameter"),
+])
+def test_implausible_study_lengths(tmp_path, override, field):
+    text = _study(tmp_path, "").read_text().replace("diameter = [0.3]", override)
+    (tmp_path / "study.toml").write_text(text)
+    res = cli("study", tmp_path / "study.toml", "--out", tmp_path / "out", "--quiet")
+    check_one_line(res, str(tmp_path / "study.toml"), field, "plausible")
+    assert not (tmp_path / "out").exists()
+
+
+def test_implausible_study_cell_size(tmp_path):
+    (tmp_path / "study.toml").write_text(_study(tmp_path, "[network]\ncell_size = 9500.0\n").read_text())
+    res = cli("study", tmp_path / "study.toml", "--out", tmp_path / "out", "--quiet")
+    check_one_line(res, str(tmp_path / "study.toml"), "network.cell_size", "plausible")
+
+
+def test_implausible_bead_radius(tmp_path):
+    from fenics_fibers.errors import InputError
+    from fenics_fibers.scenes.beads import BeadOptions
+
+    with pytest.raises(InputError, match="bead_radius = 1750"):
+        BeadOptions(count=1, radius=1750.0)  # nm typed as um
+    data = _traces(tmp_path / "d.csv", lambda t, w: 0.1 * np.cos(w * t),
+                   lambda t, w: 0.05 * np.cos(w * t - 0.3))
+    res = cli("microrheology", data, "--trap-stiffness", "1e-4", "--bead-radius", "1750", "--frequency", "2",
+              "--out", tmp_path / "out")
+    check_one_line(res, "--bead-radius", "1750", "plausible")
+    assert not (tmp_path / "out").exists()

@@ -77,6 +77,9 @@ def _microrheology(args: argparse.Namespace) -> int:
 
     kappa = parse_number(args.trap_stiffness, "--trap-stiffness")
     a = parse_number(args.bead_radius, "--bead-radius")
+    from fenics_fibers.units import check_length
+
+    check_length(a, "bead radius", field="--bead-radius", shown=args.bead_radius)
     f = parse_number(args.frequency, "--frequency")
     d = parse_number(args.drift_degree, "--drift-degree", integer=True, positive=False, minimum=0)
     if d > 10:

@@ -474,6 +474,9 @@ def analyse_measurement(time_s: npt.ArrayLike, trap_um: npt.ArrayLike, bead_um: 
     """
     kappa = _number(trap_stiffness, "trap_stiffness", file=file, positive=True)
     a = _number(bead_radius, "bead_radius", file=file, positive=True)
+    from fenics_fibers.units import check_length
+
+    check_length(a, "bead radius", field="bead_radius")
     key = key or MeasurementKey()
     where = "" if key == MeasurementKey() else f" ({key.label()})"
     kw = dict(min_samples_per_period=min_samples_per_period, file=file)

@@ -102,6 +102,9 @@ class LatticeParameters:
              "need an integer number of cells >= 2")
         need(np.isfinite(self.cell_size) and self.cell_size > 0, "cell_size", self.cell_size,
              "cell size must be a positive length in um")
+        from fenics_fibers.units import check_length
+
+        check_length(self.cell_size, "cell size", field="cell_size")
         need(np.isfinite(self.z) and 2.0 <= self.z < 12.0, "z", self.z,
              "mean connectivity must satisfy 2 <= z < 12 (FCC coordination is 12)")
         if self.jitter is not None:
@@ -118,6 +121,10 @@ class LatticeParameters:
             r = np.asarray(self.radius, dtype=np.float64)
             need(bool(np.all(np.isfinite(r)) and np.all(r > 0)) and r.size > 0, "radius",
                  self.radius, "fiber radius must be positive (um)")
+            check_length(r, "fiber radius", field="radius", shown=self.radius)
+        if isinstance(self.cells, (int, np.integer)):
+            check_length(self.cells * self.cell_size, "box size", field="cells * cell_size",
+                         shown=self.cells * self.cell_size)
 
     def as_dict(self) -> dict[str, Any]:
         """Parameters as a JSON-friendly dict."""

@@ -187,8 +187,17 @@ class Network:
         return 2.0 * self.num_fibers / n if n else 0.0
 
     def with_radius(self, radius: float | npt.ArrayLike) -> Network:
-        """A copy with new fiber radii (scalar or one per fiber), in um."""
+        """A copy with new fiber radii (scalar or one per fiber), in um.
+
+        Raises:
+            InputError: A radius that is not positive, finite and plausible
+                (:func:`fenics_fibers.units.check_length`).
+        """
+        from fenics_fibers.units import check_length
+
         r = np.broadcast_to(np.asarray(radius, dtype=np.float64), (self.num_fibers,)).copy()
+        check_length(r, "fiber radius", field="radius",
+                     shown=radius if np.ndim(radius) == 0 else float(r.max()))
         return Network(
             nodes=self.nodes,
             elements=self.elements,

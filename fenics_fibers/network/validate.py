@@ -17,13 +17,13 @@ from scipy.spatial import cKDTree
 
 from fenics_fibers.errors import NetworkError
 from fenics_fibers.network.model import Network
+from fenics_fibers.units import LENGTH_RANGES, check_length
 
 __all__ = ["validate_network", "components", "require_groups", "require_path"]
 
-#: Boxes smaller than this (um) look like coordinates given in metres.
-MIN_BOX_UM = 1e-2
-#: Boxes larger than this (um, 10 cm) look like coordinates given in nanometres.
-MAX_BOX_UM = 1e5
+#: Plausible box sizes (um): smaller boxes look like coordinates in metres or millimetres,
+#: larger ones like nanometres (the one rule of :mod:`fenics_fibers.units`).
+MIN_BOX_UM, MAX_BOX_UM = LENGTH_RANGES["box size"]
 
 
 def components(network: Network) -> tuple[int, npt.NDArray[np.int32]]:
@@ -64,6 +64,17 @@ def _check_duplicate_elements(elements: npt.NDArray[np.int64], source: object = 
                        field=f"element {j}", value=elements[j].tolist())
 
 
+def _length(value: object, kind: str, source: object, field: str) -> None:
+    """:func:`~fenics_fibers.units.check_length`, raising :class:`NetworkError`."""
+    from fenics_fibers.errors import InputError
+
+    try:
+        check_length(value, kind, file=source, field=field)
+    except InputError as exc:
+        raise NetworkError(exc.message, file=source, field=field,
+                           value=float(np.max(value)) if np.size(value) > 1 else exc.value) from None
+
+
 def validate_network(network: Network, source: object = None, *, connected: bool = True) -> Network:
     """Check a network and return it unchanged.
 
@@ -99,14 +110,8 @@ def validate_network(network: Network, source: object = None, *, connected: bool
         raise NetworkError(f"element refers to a node that does not exist (N = {n})", file=source,
                            field=f"element {i}", value=e[i].tolist())
     size = float(np.max(x.max(axis=0) - x.min(axis=0)))
-    if size < MIN_BOX_UM:
-        raise NetworkError(
-            f"box size {size:.3g} um looks like metres: coordinates must be in micrometres",
-            file=source, field="nodes", value=size)
-    if size > MAX_BOX_UM:
-        raise NetworkError(
-            f"box size {size:.3g} um looks like nanometres: coordinates must be in micrometres",
-            file=source, field="nodes", value=size)
+    if size > 0:
+        _length(size, "box size", source, "nodes (box size)")
     _check_duplicate_elements(e, source)
     length = network.element_length
     same = e[:, 0] == e[:, 1]
@@ -138,6 +143,7 @@ def validate_network(network: Network, source: object = None, *, connected: bool
         i = int(np.nonzero(badr)[0][0])
         raise NetworkError("fiber radius must be positive and finite (um)", file=source,
                            field=f"radius of fiber {i}", value=float(r[i]))
+    _length(r, "fiber radius", source, "radius")
     lf = network.fiber_length
     if np.median(r) > 0.5 * np.median(lf):
         raise NetworkError(

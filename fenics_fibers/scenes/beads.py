@@ -85,6 +85,10 @@ class BeadOptions:
     def __post_init__(self) -> None:
         if not (np.isfinite(self.radius) and self.radius > 0):
             raise InputError("bead radius must be positive (um)", field="bead_radius", value=self.radius)
+        from fenics_fibers.units import check_length
+
+        check_length(self.radius, "bead radius", field="bead_radius")
+        check_length(self.displacement, "probe displacement", field="bead_displacement")
         for m in self.methods:
             if m not in BEAD_METHODS:
                 raise InputError(f"unknown bead method (use {', '.join(BEAD_METHODS)})", field="bead_method", value=m)

@@ -96,6 +96,9 @@ class ProbeOptions:
         if not self.displacement > 0 or not self.force_amplitude > 0:
             raise InputError("probe amplitudes must be positive (um)", field="probe_displacement",
                              value=self.displacement)
+        from fenics_fibers.units import check_length
+
+        check_length(self.displacement, "probe displacement", field="probe_displacement")
         if self.substeps < 1:
             raise InputError("need at least one sub-step", field="probe_substeps", value=self.substeps)
 

@@ -159,8 +159,12 @@ def parse_scene(data: dict[str, Any], source: str | os.PathLike | None = None) -
     mesh = ck.table(data["mesh"], "mesh", {"file": str, "radius": float, "diameter": float}, required=("file",))
     if "radius" in mesh and "diameter" in mesh:
         raise SceneError("give radius or diameter, not both", file=file, field="mesh.diameter")
-    radius = ck.positive(mesh["radius"], "mesh.radius") if "radius" in mesh else \
-        (0.5 * ck.positive(mesh["diameter"], "mesh.diameter") if "diameter" in mesh else None)
+    from fenics_fibers.units import check_length
+
+    radius = check_length(ck.positive(mesh["radius"], "mesh.radius"), "fiber radius", file=file,
+                          field="mesh.radius") if "radius" in mesh else \
+        (0.5 * check_length(ck.positive(mesh["diameter"], "mesh.diameter"), "fiber diameter", file=file,
+                            field="mesh.diameter") if "diameter" in mesh else None)
     mat = ck.table(data.get("material", {}), "material", {"E": float, "nu": float})
     E = ck.positive(mat.get("E", 10.0), "material.E")
     nu = float(mat.get("nu", 0.3))
@@ -174,6 +178,9 @@ def parse_scene(data: dict[str, Any], source: str | os.PathLike | None = None) -
         if fibers is not None and not all(isinstance(f, int) and not isinstance(f, bool) and f >= 0 for f in fibers):
             raise SceneError("fiber ids must be non-negative integers", file=file, field=f"{where}.fibers",
                              value=fibers)
+        if "radius" in sec:
+            check_length(ck.positive(sec["radius"], f"{where}.radius"), "fiber radius", file=file,
+                         field=f"{where}.radius")
         sections.append((fibers, ck.positive(sec["radius"], f"{where}.radius") if "radius" in sec else None,
                          ck.positive(sec["E"], f"{where}.E") if "E" in sec else None))
     model = ck.table(data.get("model", {}), "model", {"name": str, "element": str, "rotation_update": str})
