@@ -602,3 +602,72 @@ def test_implausible_bead_radius(tmp_path):
               "--out", tmp_path / "out")
     check_one_line(res, "--bead-radius", "1750", "plausible")
     assert not (tmp_path / "out").exists()
+
+
+# ------------------------------------------------------------- 5. work that cannot finish
+@pytest.mark.parametrize("args,needle", [
+    (["--record-every", "1e-9"], "record_every = 1e-09"),  # was: 176 records, a 422 MB meta.json
+    (["--record-every", "1e-5", "--max-strain", "0.5"], "recorded strains"),
+])
+def test_too_many_records(tmp_path, net, args, needle):
+    path, _ = net
+    res = cli("stretch", path, "--probes", "0", "--no-progress", *args, "--out", tmp_path / "out")
+    check_one_line(res, needle, "about")
+    assert not (tmp_path / "out").exists()
+
+
+def test_many_records_warn(tmp_path, net):
+    """1001 records: above the soft limit, a warning with the estimate. The run itself is kept from
+    starting by an output folder that holds a finished run (so the test stays fast)."""
+    path, _ = net
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "meta.json").write_text('{"status": "complete"}')
+    res = cli("stretch", path, "--probes", "0", "--no-progress", "--record-every", "0.0005",
+              "--max-strain", "0.5", "--out", tmp_path / "out")
+    assert "about 1e+03 recorded strains" in res.stderr and "warning" in res.stderr, res.stderr
+    assert res.returncode == 2  # the folder, not the size, stops it
+
+
+@pytest.mark.parametrize("steps,field", [
+    ("end = 1.0\ncount = 100000000", "steps.count"),   # was: started silently
+    ("end = 1.0\ncount = 20000", "steps.count"),
+])
+def test_too_many_scene_steps(tmp_path, steps, field):
+    scene = _beam_scene(tmp_path, steps)
+    res = cli("solve", scene, "--out", tmp_path / "out")
+    check_one_line(res, str(scene), field, "load steps")
+    assert not (tmp_path / "out").exists()
+
+
+def test_too_many_scene_values(tmp_path):
+    values = ", ".join(f"{(i + 1) * 1e-4:.4f}" for i in range(10001))
+    scene = _beam_scene(tmp_path, f"values = [{values}]")
+    check_one_line(cli("solve", scene, "--out", tmp_path / "out"), str(scene), "steps.values", "load steps")
+
+
+@pytest.mark.parametrize("cells", [100, 64])
+def test_network_too_large(tmp_path, cells):
+    res = cli("network", "--preset", "paper", "--cells", cells, "-o", tmp_path / "n.msh", timeout=60)
+    check_one_line(res, f"cells = {cells}", "lattice sites", "unknowns")
+    assert not (tmp_path / "n.msh").exists()
+
+
+def test_study_too_many_records_and_sites(tmp_path):
+    (tmp_path / "study.toml").write_text(_study(tmp_path, "").read_text().replace("record_every = 0.01",
+                                                                                  "record_every = 1e-9"))
+    res = cli("study", tmp_path / "study.toml", "--out", tmp_path / "out", "--quiet")
+    check_one_line(res, str(tmp_path / "study.toml"), "study.record_every", "recorded strains")
+    (tmp_path / "study.toml").write_text(_study(tmp_path, "[network]\ncells = 100\n").read_text())
+    res = cli("study", tmp_path / "study.toml", "--out", tmp_path / "out", "--quiet")
+    check_one_line(res, str(tmp_path / "study.toml"), "network.cells", "lattice sites")
+    assert not (tmp_path / "out").exists()
+
+
+def test_problem_size_estimate():
+    from fenics_fibers.budget import check_network_size, dofs_per_node
+    from fenics_fibers.errors import InputError
+
+    assert dofs_per_node("P1P1") == 6 and dofs_per_node("P2P1-q3") == 9 and dofs_per_node("P2P2") == 12
+    assert check_network_size(1000) == 6000
+    with pytest.raises(InputError, match="unknowns"):
+        check_network_size(2_000_000, "P2P1", file="big.msh")

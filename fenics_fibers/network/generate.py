@@ -123,6 +123,11 @@ class LatticeParameters:
                  self.radius, "fiber radius must be positive (um)")
             check_length(r, "fiber radius", field="radius", shown=self.radius)
         if isinstance(self.cells, (int, np.integer)):
+            from fenics_fibers.budget import check_count, estimate_network_size
+
+            size = estimate_network_size(int(self.cells), float(self.z), int(self.elements_per_fiber))
+            check_count(size["sites"], "lattice sites", field="cells", value=self.cells,
+                        detail=f"about {size['nodes']:.2g} nodes and {6 * size['nodes']:.2g} unknowns")
             check_length(self.cells * self.cell_size, "box size", field="cells * cell_size",
                          shown=self.cells * self.cell_size)
 

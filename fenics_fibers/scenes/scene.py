@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from fenics_fibers.budget import check_count, check_network_size
 from fenics_fibers.errors import FibersError, SceneError
 from fenics_fibers.network.model import Network
 from fenics_fibers.problem import COMPONENTS, Constraint, NodalLoad
@@ -116,6 +117,8 @@ def parse_steps(steps_t: dict[str, Any], file: object = None) -> list[float]:
                              field=f"steps.{extra[0]}", value=steps_t[extra[0]])
         if not steps_t["values"]:
             raise SceneError("need at least one load step", file=file, field="steps.values", value=[])
+        check_count(len(steps_t["values"]), "load steps", file=file, field="steps.values",
+                    value=f"{len(steps_t['values'])} values")
         for v in steps_t["values"]:
             if isinstance(v, bool) or not isinstance(v, (int, float)):
                 raise SceneError("load steps must be numbers", file=file, field="steps.values", value=v)
@@ -124,6 +127,8 @@ def parse_steps(steps_t: dict[str, Any], file: object = None) -> list[float]:
         n = int(steps_t.get("count", 10))
         if n < 1:
             raise SceneError("need at least one step", file=file, field="steps.count", value=n)
+        check_count(n, "load steps", file=file, field="steps.count",
+                    detail="the solver takes at least one step per recorded value")
         end = float(steps_t["end"])
         if not (np.isfinite(end) and end > 0):
             raise SceneError("the last load value must be a finite number > 0", file=file, field="steps.end",
@@ -305,6 +310,7 @@ def run_scene(scene: Scene, out_dir: str | os.PathLike, comm: Any = None) -> lis
     comm = comm or MPI.COMM_WORLD
     net = read_network(scene.mesh, radius=scene.radius)
     net, element_E = _apply_sections(net, scene)
+    check_network_size(net.num_nodes, scene.element, file=scene.mesh)
     for spec in list(scene.supports) + list(scene.loads):
         if spec.group not in net.groups:
             raise SceneError(f"no such vertex group in the mesh (have: {', '.join(sorted(net.groups)) or 'none'})",

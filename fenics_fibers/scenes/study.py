@@ -139,10 +139,12 @@ def parse_study(data: dict[str, Any], source: object = None) -> Study:
     if study.preset not in PRESETS:
         raise SceneError(f"unknown preset (use {', '.join(PRESETS)})", file=file, field="study.preset",
                          value=study.preset)
+    from fenics_fibers.errors import InputError
+
     try:
         record_strains(study.max_strain, study.record_every)
-    except Exception as exc:
-        raise SceneError(str(exc), file=file, field="study.max_strain") from None
+    except InputError as exc:
+        raise SceneError(exc.message, file=file, field=f"study.{exc.field}", value=exc.value) from None
     _check_runs(study, file)
     return study
 

@@ -96,6 +96,10 @@ def record_strains(max_strain: float, every: float) -> list[float]:
         raise InputError("maximum strain must be in (0, 5]", field="max_strain", value=max_strain)
     if not (np.isfinite(every) and 0 < every <= max_strain):
         raise InputError("record interval must be in (0, max_strain]", field="record_every", value=every)
+    from fenics_fibers.budget import check_count
+
+    check_count(np.floor(max_strain / every + 1e-9) + 1, "recorded strains", field="record_every",
+                value=every, detail="each record writes a row, probes and fields")
     n = int(np.floor(max_strain / every + 1e-9))
     vals = [round(i * every, 12) for i in range(n + 1)]
     if max_strain - vals[-1] > 1e-9:
@@ -170,6 +174,9 @@ class TensileOptions:
         if self.strains is None:
             sign = -1.0 if self.max_strain < 0 else 1.0
             return [sign * v + 0.0 for v in record_strains(abs(self.max_strain), self.record_every)]
+        from fenics_fibers.budget import check_count
+
+        check_count(len(self.strains), "recorded strains", field="strains", value=len(self.strains))
         s = [float(v) for v in self.strains]
         if not s or s[0] != 0.0:
             s = [0.0] + s
@@ -271,6 +278,9 @@ class TensileTest:
             self.bead_centres = centres
         self.network = network
         self.comm = comm
+        from fenics_fibers.budget import check_network_size
+
+        check_network_size(network.num_nodes, o.element, file=source)
         a = self.axis
         self.L = float(network.size[a])
         self.area = float(np.prod([network.size[i] for i in range(3) if i != a]))
