@@ -671,3 +671,68 @@ def test_problem_size_estimate():
     assert check_network_size(1000) == 6000
     with pytest.raises(InputError, match="unknowns"):
         check_network_size(2_000_000, "P2P1", file="big.msh")
+
+
+# ------------------------------------------------------------- 3. solver options as a whole
+@pytest.mark.parametrize("solver,key,needle", [
+    ("initial_step = -0.1", "solver.initial_step", "> 0"),    # was: walked the load to t = -44 for ever
+    ("max_iterations = 0", "solver.max_iterations", ">= 1"),  # was: never ended
+    ('line_search = "wolfe"', "solver.line_search", "basic"),  # was: a PETSc traceback
+    ('linear_solver = "umfpack"', "solver.linear_solver", "mumps"),  # was: exit 3, a convergence failure
+    ("rtol = -1e-8", "solver.rtol", ">= 1e-14"),
+    ("rtol = 10.0", "solver.rtol", "<= 0.001"),               # was: stress 9 % off, silently
+    ("rtol = nan", "solver.rtol", "finite"),
+    ("min_step = 0.1\ninitial_step = 0.1\nmax_step = 0.01", "solver.min_step", "larger than max_step"),
+    ("min_step = 0.1\ninitial_step = 0.01", "solver.min_step", "larger than initial_step"),
+    ("initial_step = 0.5\nmax_step = 0.1", "solver.initial_step", "larger than max_step"),
+    ("max_rotation_step = 10.0", "solver.max_rotation_step", "<= 3.14"),
+    ("lag_jacobian = 0", "solver.lag_jacobian", ">= 1"),
+    ("atol = -1.0", "solver.atol", ">= 0"),
+    ("rescue = -1.0", "solver.rescue", "rescue"),
+    ('descent = "newton"', "solver.descent", "inertia"),
+    ("descent_iterations = 0", "solver.descent_iterations", "positive"),
+    ("max_displacement_step = -1.0", "solver.max_displacement_step", "> 0"),
+])
+def test_bad_scene_solver_options(tmp_path, solver, key, needle):
+    scene = _beam_scene(tmp_path, "values = [1.0]", extra=f"[solver]\n{solver}\n")
+    res = cli("solve", scene, "--out", tmp_path / "out", timeout=120)
+    check_one_line(res, str(scene), key, needle)
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("solver,key", [
+    ("rtol = 10.0", "solver.rtol"), ("initial_step = -0.01", "solver.initial_step"),
+    ("min_step = 0.5", "solver.min_step"), ('descent = "bfgs"', "solver.descent"),
+])
+def test_bad_study_solver_options(tmp_path, solver, key):
+    path = _study(tmp_path, f"[solver]\n{solver}\n")
+    res = cli("study", path, "--out", tmp_path / "out", "--quiet")
+    check_one_line(res, str(path), key)
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["--rtol", "10"], "--rtol = 10.0"), (["--rtol", "1e-20"], "--rtol = 1e-20"),
+    (["--max-rotation-step", "7"], "--max-rotation-step = 7.0"),
+])
+def test_bad_cli_solver_options(tmp_path, net, args, needle):
+    path, _ = net
+    res = cli("stretch", path, *QUICK, *args, "--out", tmp_path / "out")
+    check_one_line(res, needle)
+    assert not (tmp_path / "out").exists()
+
+
+def test_solver_option_table_is_the_one_definition():
+    """Scene and study keys, and every default, come from (and pass) the one table."""
+    from fenics_fibers.scenes import scene, study
+    from fenics_fibers.solver.continuation import ContinuationOptions
+    from fenics_fibers.solver.minimize import DescentOptions
+    from fenics_fibers.solver.newton import NewtonOptions
+    from fenics_fibers.solver.options import SOLVER_OPTIONS, check_solver_options
+
+    for keys in (scene._SOLVER_KEYS, study._SOLVER_KEYS):
+        assert all(k in SOLVER_OPTIONS and keys[k] is SOLVER_OPTIONS[k].kind for k in keys)
+    owners = {"newton": NewtonOptions, "continuation": ContinuationOptions, "descent": DescentOptions}
+    for k, spec in SOLVER_OPTIONS.items():
+        assert spec.attr in owners[spec.owner].__dataclass_fields__, k
+    check_solver_options(NewtonOptions(), ContinuationOptions(), DescentOptions())  # defaults are valid

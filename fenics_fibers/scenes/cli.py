@@ -32,18 +32,40 @@ def add_solver_options(p: argparse.ArgumentParser) -> None:
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+#: option key (fenics_fibers.solver.options) -> command-line option
+_CLI_OPTIONS = {"rtol": "--rtol", "max_rotation_step": "--max-rotation-step", "descent": "--descent",
+                "descent_iterations": "--descent-iterations", "max_iterations": "--descent-iterations"}
+
+
+def _checked(newton, descent):  # noqa: ANN001, ANN202
+    """Check the options the command line built, as a scene's would be, naming the option."""
+    from fenics_fibers.solver.continuation import ContinuationOptions
+    from fenics_fibers.solver.options import check_solver_options
+
+    try:
+        check_solver_options(newton, ContinuationOptions(), descent)
+    except InputError as exc:
+        raise InputError(exc.message, field=_CLI_OPTIONS.get(exc.field, exc.field), value=exc.value) from None
+    return newton, descent
+
+
 def newton_from_args(args: argparse.Namespace):  # noqa: ANN201
-    """NewtonOptions from the shared options."""
+    """NewtonOptions from the shared options (checked: fenics_fibers.solver.options)."""
     from fenics_fibers.solver.newton import NewtonOptions
 
-    return NewtonOptions(rtol=args.rtol, max_rotation_step=args.max_rotation_step)
+    return _checked(NewtonOptions(rtol=args.rtol, max_rotation_step=args.max_rotation_step), None)[0]
 
 
 def descent_from_args(args: argparse.Namespace):  # noqa: ANN201
-    """DescentOptions from the shared options (the LM hand-over keeps the default 400)."""
+    """DescentOptions from the shared options (the LM hand-over keeps the default 400; checked)."""
     from fenics_fibers.solver.minimize import DescentOptions
 
-    return DescentOptions(method=args.descent, max_iterations=args.descent_iterations, handover_iterations=400)
+    try:
+        d = DescentOptions(method=args.descent, max_iterations=args.descent_iterations,
+                           handover_iterations=400)
+    except InputError as exc:
+        raise InputError(exc.message, field=_CLI_OPTIONS.get(exc.field, exc.field), value=exc.value) from None
+    return _checked(None, d)[1]
 
 
 class Progress:

@@ -26,6 +26,7 @@ from fenics_fibers.network.model import Network
 from fenics_fibers.problem import COMPONENTS, Constraint, NodalLoad
 from fenics_fibers.scenes.expressions import check_expressions, compile_expression, visited_loads
 from fenics_fibers.scenes.schema import DESCENT_KEYS, Checker, read_toml, solver_from_table
+from fenics_fibers.solver.options import option_types
 
 __all__ = ["Scene", "SupportSpec", "LoadSpec", "load_scene", "parse_scene", "parse_steps", "run_scene",
            "save_failure"]
@@ -88,12 +89,11 @@ class Scene:
     source: str | None = None
 
 
-_SOLVER_KEYS = {
-    "rtol": float, "atol": float, "max_iterations": int, "line_search": str, "max_rotation_step": float,
-    "max_displacement_step": float, "lag_jacobian": int, "linear_solver": str,
-    "initial_step": float, "min_step": float, "max_step": float, "fallback": str, "predictor": str,
-    "check_stability": bool, "rescue": float, **{k: t for k, (_, t) in DESCENT_KEYS.items()},
-}
+#: The keys of a scene's ``[solver]`` table (types and limits: fenics_fibers.solver.options).
+_SOLVER_KEYS = option_types([
+    "rtol", "atol", "max_iterations", "line_search", "max_rotation_step", "max_displacement_step",
+    "lag_jacobian", "linear_solver", "initial_step", "min_step", "max_step", "fallback", "predictor",
+    "check_stability", "rescue", *DESCENT_KEYS])
 
 
 def parse_steps(steps_t: dict[str, Any], file: object = None) -> list[float]:

@@ -114,10 +114,16 @@ def solver_from_table(solver: dict[str, Any], file: object = None, where: str = 
     def pick(cls: type) -> dict[str, Any]:
         return {k: v for k, v in solver.items() if k in cls.__dataclass_fields__ and k not in DESCENT_KEYS}
 
+    from fenics_fibers.solver.options import check_solver_options
+
     try:
-        newton, cont = NewtonOptions(**pick(NewtonOptions)), ContinuationOptions(**pick(ContinuationOptions))
         descent = DescentOptions(**{DESCENT_KEYS[k][0]: v for k, v in solver.items() if k in DESCENT_KEYS})
-    except InputError as exc:
+    except InputError as exc:  # DescentOptions names its own fields: map them to the keys
         key = next((k for k, (f, _) in DESCENT_KEYS.items() if f == exc.field or k == exc.field), exc.field)
         raise SceneError(exc.message, file=file, field=f"{where}.{key}", value=exc.value) from None
+    try:
+        newton, cont = NewtonOptions(**pick(NewtonOptions)), ContinuationOptions(**pick(ContinuationOptions))
+        check_solver_options(newton, cont, descent)  # every option and their relations, at once
+    except InputError as exc:  # named by the option keys (fenics_fibers.solver.options)
+        raise SceneError(exc.message, file=file, field=f"{where}.{exc.field}", value=exc.value) from None
     return newton, cont, descent

@@ -41,6 +41,7 @@ from typing import Any
 
 from fenics_fibers.errors import SceneError
 from fenics_fibers.scenes.schema import DESCENT_KEYS, Checker, read_toml, solver_from_table
+from fenics_fibers.solver.options import option_types
 
 __all__ = ["StudyRun", "Study", "load_study", "parse_study", "rank_groups", "estimated_cost", "assign_runs",
            "run_study"]
@@ -98,8 +99,9 @@ _STUDY_KEYS = {"preset": str, "z": list, "diameter": list, "seeds": list, "probe
                "checkpoint_every": float, "grips": str, "held_rotations": str}
 _NETWORK_KEYS = {"cells": int, "cell_size": float, "jitter": float, "min_fiber_length": float,
                  "elements_per_fiber": int}
-_SOLVER_KEYS = {"rtol": float, "max_rotation_step": float, "initial_step": float, "min_step": float,
-                "predictor": str, "rescue": float, **{k: t for k, (_, t) in DESCENT_KEYS.items()}}
+#: The keys of a study's ``[solver]`` table (types and limits: fenics_fibers.solver.options).
+_SOLVER_KEYS = option_types(["rtol", "max_rotation_step", "initial_step", "min_step", "predictor", "rescue",
+                             *DESCENT_KEYS])
 
 
 def parse_study(data: dict[str, Any], source: object = None) -> Study:
