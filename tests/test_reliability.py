@@ -736,3 +736,35 @@ def test_solver_option_table_is_the_one_definition():
     for k, spec in SOLVER_OPTIONS.items():
         assert spec.attr in owners[spec.owner].__dataclass_fields__, k
     check_solver_options(NewtonOptions(), ContinuationOptions(), DescentOptions())  # defaults are valid
+
+
+# ------------------------------------------------------------- the MPI-relevant cases on 2 ranks
+@pytest.mark.parametrize("case", ["expression", "solver", "diameter", "out not empty", "steps"])
+def test_two_ranks_one_line(tmp_path, net, case):
+    """Errors decided on rank 0 (output folder) or on every rank (scene, options, lengths) end
+    with the same one line and exit 2 under mpiexec -n 2, and no hang."""
+    if not MPIEXEC.exists():
+        pytest.skip("no mpiexec")
+    path, _ = net
+    out = tmp_path / "out"
+    if case in ("expression", "solver", "steps"):
+        extra = "[solver]\ninitial_step = -0.1\n" if case == "solver" else ""
+        steps = "values = []" if case == "steps" else "values = [0.5, 1.0]"
+        scene = _beam_scene(tmp_path, steps, extra=extra)
+        if case == "expression":
+            scene.write_text(scene.read_text().replace('"1e-6*t"', '"1e-6*log(t)"'))
+        args, needle = ("solve", scene, "--out", out), {"expression": "load[0].force[1]",
+                                                         "solver": "solver.initial_step",
+                                                         "steps": "steps.values"}[case]
+    elif case == "diameter":
+        args, needle = ("stretch", path, *QUICK, "--diameter", "300", "--out", out), "--diameter = 300.0"
+    else:
+        out.mkdir()
+        (out / "global.csv").write_text("strain\n0\n")
+        args, needle = ("stretch", path, *QUICK, "--out", out), "--force"
+    res = cli(*args, ranks=2, timeout=300)
+    check_one_line(res, needle)
+    if case == "out not empty":
+        assert sorted(os.listdir(out)) == ["global.csv"]
+    else:
+        assert not out.exists()
