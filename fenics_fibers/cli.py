@@ -18,7 +18,7 @@ from typing import Any
 
 from fenics_fibers.errors import FibersError, InputError
 
-__all__ = ["main", "build_parser", "register"]
+__all__ = ["main", "build_parser", "register", "add_force_option"]
 
 _COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
 
@@ -76,11 +76,14 @@ def nonzero(kind: type = float) -> Callable[[str], Any]:
 
 
 def radius_from_args(args: argparse.Namespace) -> float | None:
-    """Fiber radius in um from ``--radius`` or ``--diameter`` (both in um)."""
+    """Fiber radius in um from ``--radius`` or ``--diameter`` (both in um), checked by the
+    length rule of :mod:`fenics_fibers.units` (``--force-units`` turns it into a warning)."""
+    from fenics_fibers.units import check_length
+
     if getattr(args, "radius", None) is not None:
-        return float(args.radius)
+        return check_length(float(args.radius), "fiber radius", field="--radius")
     if getattr(args, "diameter", None) is not None:
-        return 0.5 * float(args.diameter)
+        return 0.5 * check_length(float(args.diameter), "fiber diameter", field="--diameter")
     return None
 
 
@@ -89,6 +92,12 @@ def add_radius_options(p: argparse.ArgumentParser, required: bool = False) -> No
     g = p.add_mutually_exclusive_group(required=required)
     g.add_argument("--radius", type=positive(), metavar="R", help="fiber radius in um (e.g. 0.15)")
     g.add_argument("--diameter", type=positive(), metavar="D", help="fiber diameter in um (e.g. 0.3)")
+
+
+def add_force_option(p: argparse.ArgumentParser) -> None:
+    """``--force``: replace the results of an earlier run in ``--out``."""
+    p.add_argument("--force", action="store_true", help="--out already holds results: delete them first "
+                   "(only files fenics-fibers writes; without --force a non-empty --out is refused)")
 
 
 # --------------------------------------------------------------------- network
@@ -106,7 +115,7 @@ def _network_command(sub: argparse._SubParsersAction) -> None:
     add_radius_options(p)
     p.add_argument("--elements-per-fiber", type=int, metavar="M", help="elements per fiber (default 2)")
     p.add_argument("--min-fiber-length", type=float, metavar="L", help="re-draw fibers shorter than L um")
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    p.add_argument("--seed", type=positive(int, allow_zero=True), default=0, help="random seed (>= 0, default 0)")
     p.add_argument("--picture", metavar="PNG", help="also render a picture of the network")
     p.add_argument("--export", metavar="FILE", help="also write VTU/XDMF for ParaView")
     p.add_argument("-o", "--output", required=True, metavar="FILE.msh", help="output network file")
@@ -205,6 +214,10 @@ def build_parser() -> argparse.ArgumentParser:
     _load_commands()
     for add in _COMMANDS:
         add(sub)
+    for p in sub.choices.values():
+        p.add_argument("--force-units", action="store_true",
+                       help="accept lengths outside their plausible range in um (a warning instead of an "
+                       "error; e.g. --diameter 300 meant as um)")
     return parser
 
 
@@ -229,6 +242,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     warnings.formatwarning = _format_warning
     parser = build_parser()
     args = parser.parse_args(argv)
+    from fenics_fibers.units import set_force_units
+
+    set_force_units(getattr(args, "force_units", False))
     try:
         return int(args.func(args) or 0)
     except FibersError as exc:

@@ -102,6 +102,9 @@ class LatticeParameters:
              "need an integer number of cells >= 2")
         need(np.isfinite(self.cell_size) and self.cell_size > 0, "cell_size", self.cell_size,
              "cell size must be a positive length in um")
+        from fenics_fibers.units import check_length
+
+        check_length(self.cell_size, "cell size", field="cell_size")
         need(np.isfinite(self.z) and 2.0 <= self.z < 12.0, "z", self.z,
              "mean connectivity must satisfy 2 <= z < 12 (FCC coordination is 12)")
         if self.jitter is not None:
@@ -112,10 +115,21 @@ class LatticeParameters:
         need(np.isfinite(self.min_fiber_length) and self.min_fiber_length >= 0, "min_fiber_length",
              self.min_fiber_length, "minimum fiber length must be >= 0 um")
         need(self.z_tolerance > 0, "z_tolerance", self.z_tolerance, "tolerance must be positive")
+        need(isinstance(self.seed, (int, np.integer)) and not isinstance(self.seed, bool)
+             and 0 <= self.seed < 2**63, "seed", self.seed, "the random seed must be an integer in [0, 2^63)")
         if not callable(self.radius):
             r = np.asarray(self.radius, dtype=np.float64)
             need(bool(np.all(np.isfinite(r)) and np.all(r > 0)) and r.size > 0, "radius",
                  self.radius, "fiber radius must be positive (um)")
+            check_length(r, "fiber radius", field="radius", shown=self.radius)
+        if isinstance(self.cells, (int, np.integer)):
+            from fenics_fibers.budget import check_count, estimate_network_size
+
+            size = estimate_network_size(int(self.cells), float(self.z), int(self.elements_per_fiber))
+            check_count(size["sites"], "lattice sites", field="cells", value=self.cells,
+                        detail=f"about {size['nodes']:.2g} nodes and {6 * size['nodes']:.2g} unknowns")
+            check_length(self.cells * self.cell_size, "box size", field="cells * cell_size",
+                         shown=self.cells * self.cell_size)
 
     def as_dict(self) -> dict[str, Any]:
         """Parameters as a JSON-friendly dict."""

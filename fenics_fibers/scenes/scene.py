@@ -20,13 +20,16 @@ from typing import Any
 
 import numpy as np
 
+from fenics_fibers.budget import check_count, check_network_size
 from fenics_fibers.errors import FibersError, SceneError
 from fenics_fibers.network.model import Network
 from fenics_fibers.problem import COMPONENTS, Constraint, NodalLoad
-from fenics_fibers.scenes.expressions import compile_expression
+from fenics_fibers.scenes.expressions import check_expressions, compile_expression, visited_loads
 from fenics_fibers.scenes.schema import DESCENT_KEYS, Checker, read_toml, solver_from_table
+from fenics_fibers.solver.options import option_types
 
-__all__ = ["Scene", "SupportSpec", "LoadSpec", "load_scene", "parse_scene", "run_scene", "save_failure"]
+__all__ = ["Scene", "SupportSpec", "LoadSpec", "load_scene", "parse_scene", "parse_steps", "run_scene",
+           "save_failure"]
 
 _COMPONENT_SETS = {"all": list(COMPONENTS), "displacements": ["ux", "uy", "uz"], "rotations": ["rx", "ry", "rz"]}
 
@@ -86,12 +89,64 @@ class Scene:
     source: str | None = None
 
 
-_SOLVER_KEYS = {
-    "rtol": float, "atol": float, "max_iterations": int, "line_search": str, "max_rotation_step": float,
-    "max_displacement_step": float, "lag_jacobian": int, "linear_solver": str,
-    "initial_step": float, "min_step": float, "max_step": float, "fallback": str, "predictor": str,
-    "check_stability": bool, "rescue": float, **{k: t for k, (_, t) in DESCENT_KEYS.items()},
-}
+#: The keys of a scene's ``[solver]`` table (types and limits: fenics_fibers.solver.options).
+_SOLVER_KEYS = option_types([
+    "rtol", "atol", "max_iterations", "line_search", "max_rotation_step", "max_displacement_step",
+    "lag_jacobian", "linear_solver", "initial_step", "min_step", "max_step", "fallback", "predictor",
+    "check_stability", "rescue", *DESCENT_KEYS])
+
+
+def parse_steps(steps_t: dict[str, Any], file: object = None) -> list[float]:
+    """The recorded load values of a checked ``[steps]`` table.
+
+    Args:
+        steps_t: The table: ``values = [...]``, or ``end`` (and ``count``, default 10).
+        file: The file named in the messages.
+
+    Returns:
+        The load values (dimensionless load parameter t), finite and increasing from 0.
+
+    Raises:
+        SceneError: Both forms given, an empty list, a non-number, a non-finite or
+            non-increasing value, ``count`` without ``end``, ``count`` < 1.
+    """
+    if "values" in steps_t:
+        extra = [k for k in ("end", "count") if k in steps_t]
+        if extra:
+            raise SceneError("give steps.values or steps.end (and steps.count), not both", file=file,
+                             field=f"steps.{extra[0]}", value=steps_t[extra[0]])
+        if not steps_t["values"]:
+            raise SceneError("need at least one load step", file=file, field="steps.values", value=[])
+        check_count(len(steps_t["values"]), "load steps", file=file, field="steps.values",
+                    value=f"{len(steps_t['values'])} values")
+        for v in steps_t["values"]:
+            if isinstance(v, bool) or not isinstance(v, (int, float)):
+                raise SceneError("load steps must be numbers", file=file, field="steps.values", value=v)
+        steps = [float(v) for v in steps_t["values"]]
+    elif "end" in steps_t:
+        n = int(steps_t.get("count", 10))
+        if n < 1:
+            raise SceneError("need at least one step", file=file, field="steps.count", value=n)
+        check_count(n, "load steps", file=file, field="steps.count",
+                    detail="the solver takes at least one step per recorded value")
+        end = float(steps_t["end"])
+        if not (np.isfinite(end) and end > 0):
+            raise SceneError("the last load value must be a finite number > 0", file=file, field="steps.end",
+                             value=end)
+        steps = [float(v) for v in np.linspace(0.0, end, n + 1)[1:]]
+    elif "count" in steps_t:
+        raise SceneError("steps.count needs steps.end (the last load value)", file=file, field="steps.count",
+                         value=steps_t["count"])
+    else:
+        raise SceneError("give steps.values = [...] or steps.end (and steps.count)", file=file, field="steps")
+    prev = 0.0
+    for v in steps:
+        if not np.isfinite(v):
+            raise SceneError("load steps must be finite", file=file, field="steps.values", value=v)
+        if not v > prev:
+            raise SceneError("load steps must increase from 0", file=file, field="steps.values", value=v)
+        prev = v
+    return steps
 
 
 def parse_scene(data: dict[str, Any], source: str | os.PathLike | None = None) -> Scene:
@@ -109,8 +164,12 @@ def parse_scene(data: dict[str, Any], source: str | os.PathLike | None = None) -
     mesh = ck.table(data["mesh"], "mesh", {"file": str, "radius": float, "diameter": float}, required=("file",))
     if "radius" in mesh and "diameter" in mesh:
         raise SceneError("give radius or diameter, not both", file=file, field="mesh.diameter")
-    radius = ck.positive(mesh["radius"], "mesh.radius") if "radius" in mesh else \
-        (0.5 * ck.positive(mesh["diameter"], "mesh.diameter") if "diameter" in mesh else None)
+    from fenics_fibers.units import check_length
+
+    radius = check_length(ck.positive(mesh["radius"], "mesh.radius"), "fiber radius", file=file,
+                          field="mesh.radius") if "radius" in mesh else \
+        (0.5 * check_length(ck.positive(mesh["diameter"], "mesh.diameter"), "fiber diameter", file=file,
+                            field="mesh.diameter") if "diameter" in mesh else None)
     mat = ck.table(data.get("material", {}), "material", {"E": float, "nu": float})
     E = ck.positive(mat.get("E", 10.0), "material.E")
     nu = float(mat.get("nu", 0.3))
@@ -124,6 +183,9 @@ def parse_scene(data: dict[str, Any], source: str | os.PathLike | None = None) -
         if fibers is not None and not all(isinstance(f, int) and not isinstance(f, bool) and f >= 0 for f in fibers):
             raise SceneError("fiber ids must be non-negative integers", file=file, field=f"{where}.fibers",
                              value=fibers)
+        if "radius" in sec:
+            check_length(ck.positive(sec["radius"], f"{where}.radius"), "fiber radius", file=file,
+                         field=f"{where}.radius")
         sections.append((fibers, ck.positive(sec["radius"], f"{where}.radius") if "radius" in sec else None,
                          ck.positive(sec["E"], f"{where}.E") if "E" in sec else None))
     model = ck.table(data.get("model", {}), "model", {"name": str, "element": str, "rotation_update": str})
@@ -168,24 +230,10 @@ def parse_scene(data: dict[str, Any], source: str | os.PathLike | None = None) -
                 raise SceneError("expected 3 components", file=file, field=f"{where}.{key}", value=v)
             vecs.append([compile_expression(c, f"{where}.{key}[{j}]", file) for j, c in enumerate(v)])
         loads.append(LoadSpec(ld["group"], vecs[0], vecs[1]))
-    steps_t = ck.table(data["steps"], "steps", {"values": list, "end": float, "count": int})
-    if "values" in steps_t:
-        steps = [float(v) for v in steps_t["values"]]
-        for v in steps_t["values"]:
-            if isinstance(v, bool) or not isinstance(v, (int, float)):
-                raise SceneError("load steps must be numbers", file=file, field="steps.values", value=v)
-    elif "end" in steps_t:
-        n = int(steps_t.get("count", 10))
-        if n < 1:
-            raise SceneError("need at least one step", file=file, field="steps.count", value=n)
-        steps = list(np.linspace(0.0, float(steps_t["end"]), n + 1)[1:])
-    else:
-        raise SceneError("give steps.values = [...] or steps.end (and steps.count)", file=file, field="steps")
-    prev = 0.0
-    for v in steps:
-        if not v > prev:
-            raise SceneError("load steps must increase from 0", file=file, field="steps.values", value=v)
-        prev = v
+    steps = parse_steps(ck.table(data["steps"], "steps", {"values": list, "end": float, "count": int}), file)
+    # every expression at every load value the run will visit, before any work starts
+    check_expressions([s.value for s in supports] + [f for ld in loads for f in ld.force + ld.moment],
+                      visited_loads(steps))
     solver = ck.table(data.get("solver", {}), "solver", _SOLVER_KEYS)
     solver_from_table(solver, file)  # checked now, not at the first snap
     out = ck.table(data.get("output", {}), "output", {"fields": bool, "groups": list})
@@ -262,6 +310,7 @@ def run_scene(scene: Scene, out_dir: str | os.PathLike, comm: Any = None) -> lis
     comm = comm or MPI.COMM_WORLD
     net = read_network(scene.mesh, radius=scene.radius)
     net, element_E = _apply_sections(net, scene)
+    check_network_size(net.num_nodes, scene.element, file=scene.mesh)
     for spec in list(scene.supports) + list(scene.loads):
         if spec.group not in net.groups:
             raise SceneError(f"no such vertex group in the mesh (have: {', '.join(sorted(net.groups)) or 'none'})",
@@ -326,9 +375,18 @@ def run_scene(scene: Scene, out_dir: str | os.PathLike, comm: Any = None) -> lis
     meta = {"scene": scene.source, "mesh": str(scene.mesh), "model": scene.model, "element": scene.element,
             "steps": scene.steps, "versions": package_versions(), "ranks": comm.size}
     out.write_json("meta.json", {**meta, "status": "running"})
+    from fenics_fibers.solver.state import restore, snapshot
+
+    last_good = [snapshot(problem)]  # the last accepted step: what a failure keeps
+
+    def accepted(lam: float) -> None:
+        last_good[0] = snapshot(problem)
+
     try:
-        cont.run(scene.steps, on_record=record)
+        cont.run(scene.steps, on_record=record, on_step=accepted)
     except FibersError as exc:
+        # an expression failing mid-solve can leave a predicted, unconverged state behind
+        restore(problem, last_good[0])
         save_failure(out, problem, meta, exc)
         raise
     out.write_json("meta.json", {**meta, "status": "complete", "counters": cont.counters,
