@@ -691,7 +691,8 @@ def test_problem_size_estimate():
     ("rescue = -1.0", "solver.rescue", "rescue"),
     ('descent = "newton"', "solver.descent", "inertia"),
     ("descent_iterations = 0", "solver.descent_iterations", "positive"),
-    ("max_displacement_step = -1.0", "solver.max_displacement_step", "> 0"),
+    ("max_displacement_step = -1.0", "solver.max_displacement_step", ">= 1e-06"),
+    ("max_rotation_step = 1e-12", "solver.max_rotation_step", ">= 0.001"),  # was: cut and descended for ever
 ])
 def test_bad_scene_solver_options(tmp_path, solver, key, needle):
     scene = _beam_scene(tmp_path, "values = [1.0]", extra=f"[solver]\n{solver}\n")

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+import signal
 import time
 from pathlib import Path
 
@@ -87,12 +88,23 @@ def check_outcome(code, err: str, elapsed: float, out: Path) -> None:  # noqa: A
         assert json.loads(meta.read_text())["status"] in ("complete", "failed")
 
 
+def _too_long(signum, frame) -> None:  # noqa: ANN001
+    raise TimeoutError(f"the run did not end within {2 * TIME_BOUND} s")
+
+
 def run_main(argv: list[str], capsys) -> tuple[int, str, float]:  # noqa: ANN001
+    """Run the CLI in-process; a run that does not end within twice the time bound fails
+    the test (an alarm interrupts it) instead of hanging the suite."""
     t0 = time.perf_counter()
+    previous = signal.signal(signal.SIGALRM, _too_long)
+    signal.alarm(int(2 * TIME_BOUND))
     try:
         code = main([str(a) for a in argv])
     except SystemExit as exc:  # argparse: a malformed option
         code = exc.code
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
     return code, capsys.readouterr().err, time.perf_counter() - t0
 
 

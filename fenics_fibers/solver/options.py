@@ -58,10 +58,11 @@ SOLVER_OPTIONS: dict[str, OptionSpec] = {
     "atol": OptionSpec("newton", "atol", float, 0.0, 1e-6, why="an absolute floor, as a fraction of EA"),
     "max_iterations": OptionSpec("newton", "max_iterations", int, 1, 1000),
     "line_search": OptionSpec("newton", "line_search", str, choices=("basic", "l2", "cp", "bt")),
-    "max_rotation_step": OptionSpec("newton", "max_rotation_step", float, 0.0, math.pi, low_open=True,
-                                    optional=True, why="rad per Newton iteration"),
-    "max_displacement_step": OptionSpec("newton", "max_displacement_step", float, 0.0, None, low_open=True,
-                                        optional=True, why="um per Newton iteration"),
+    "max_rotation_step": OptionSpec("newton", "max_rotation_step", float, 1e-3, math.pi, optional=True,
+                                    why="rad per Newton iteration; below 1e-3 Newton cannot cover a rotation of "
+                                    "order 1 within its iterations and the continuation cuts and descends without end"),
+    "max_displacement_step": OptionSpec("newton", "max_displacement_step", float, 1e-6, None, optional=True,
+                                        why="um per Newton iteration; a smaller cap cannot move a node measurably"),
     "lag_jacobian": OptionSpec("newton", "lag_jacobian", int, 1, 100),
     "linear_solver": OptionSpec("newton", "linear_solver", str, choices=("mumps", "superlu_dist", "gamg")),
     # continuation
