@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 from fenics_fibers.errors import InputError
+from fenics_fibers.io.atomic import ensure_dir
 
 __all__ = ["LOCK_NAME", "RESULT_PATTERNS", "claim_output"]
 
@@ -127,12 +128,7 @@ def _claim(path: Any, resume: bool, force: bool, study: bool, field: str, keep: 
                                                             "replace its results"
                 raise InputError(f"the folder already holds {len(entries)} entries ({names}): use {how}",
                                  file=folder, field=field)
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"cannot create output folder ({exc.strerror})", file=folder, field=field) from None
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise InputError("output folder is not writable", file=folder, field=field)
+    ensure_dir(folder, field)
     with contextlib.suppress(FileNotFoundError):
         if _lock_owner(lock) is None:
             lock.unlink()  # a dead run's lock
