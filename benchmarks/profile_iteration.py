@@ -27,6 +27,8 @@ def main() -> None:
     ap.add_argument("--diameter", type=float, default=0.3)
     ap.add_argument("--element", default="P1P1")
     ap.add_argument("--strain", type=float, default=0.05)
+    ap.add_argument("--rotation-interpolation", choices=("relative", "vector"), default=None,
+                    help="rotation interpolation of the reissner model (default: the package default)")
     ap.add_argument("--repeat", type=int, default=5)
     ap.add_argument("--solver", default="mumps")
     ap.add_argument("--symmetric", action="store_true", help="LDL^T (MUMPS sym = 2) instead of LU")
@@ -42,7 +44,7 @@ def main() -> None:
     comm = MPI.COMM_WORLD
     net = generate_network(LatticeParameters(z=args.z, seed=1, **{**preset(args.preset), "radius": args.diameter / 2}))
     test = TensileTest(net, TensileOptions(strains=[args.strain], element=args.element, probes=ProbeOptions(count=0),
-                                           fields=False), comm=comm)
+                                           fields=False, rotation_interpolation=args.rotation_interpolation), comm=comm)
     p = test.problem
     test.continuation.advance_to(args.strain)
     p.to_vec(p.x)
@@ -91,7 +93,8 @@ def main() -> None:
     dofs = p.system.V.dofmap.index_map.size_global * p.system.V.dofmap.index_map_bs
     factorisation = ("LDL^T, SPD" if args.spd else "LDL^T") if args.symmetric else "LU"
     if comm.rank == 0:
-        print(f"| preset {args.preset} z {args.z} d {args.diameter} {args.element} | dofs {dofs} | ranks {comm.size} "
+        print(f"| preset {args.preset} z {args.z} d {args.diameter} {args.element} "
+              f"{p.system.rotation_interpolation} | dofs {dofs} | ranks {comm.size} "
               f"| {factorisation} {' '.join(args.mumps)} |")
         print("| part | median (s) | first (s) |")
         print("|---|---|---|")

@@ -27,9 +27,13 @@ def readme_scene() -> str:
     return m.group(1)
 
 
-def test_readme_scene_example_runs_as_written(tmp_path):
+@pytest.mark.parametrize("interpolation", ["vector", "relative"])
+def test_readme_scene_example_runs_as_written(tmp_path, interpolation):
     write_msh(straight_beam(10.0, 20, 0.1), tmp_path / "beam.msh")
-    (tmp_path / "rollup.toml").write_text(readme_scene())
+    text = readme_scene()
+    assert 'rotation_interpolation = "vector"' in text
+    (tmp_path / "rollup.toml").write_text(text.replace('rotation_interpolation = "vector"',
+                                                       f'rotation_interpolation = "{interpolation}"'))
     res = subprocess.run([sys.executable, "-m", "fenics_fibers.cli", "solve", "rollup.toml", "--out", "out"],
                          cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr
@@ -71,6 +75,9 @@ def base_scene(mesh="beam.msh"):
     (lambda d: d.update({"steps": {}}), "steps"),
     (lambda d: d.update({"model": {"name": "euler"}}), "model.name"),
     (lambda d: d.update({"model": {"element": "Q7"}}), "model.element"),
+    (lambda d: d.update({"model": {"rotation_interpolation": "slerp"}}), "model.rotation_interpolation"),
+    (lambda d: d.update({"model": {"element": "P2P2", "rotation_interpolation": "relative"}}),
+     "model.rotation_interpolation"),
     (lambda d: d.update({"solver": {"rtol": "tight"}}), "solver.rtol"),
     (lambda d: d.update({"solver": {"max_iterations": 2.5}}), "solver.max_iterations"),
     (lambda d: d.pop("mesh"), "mesh"),

@@ -34,8 +34,17 @@ from fenics_fibers.errors import InputError
 from fenics_fibers.mesh import NetworkMesh
 from fenics_fibers.physics.energy import ENERGY_PARTS, energy_density
 from fenics_fibers.physics.material import Material, section_stiffness
-from fenics_fibers.physics.models import MODELS
-from fenics_fibers.physics.rotations import np_rotation_matrix, np_rotation_vector, rotation_matrix, tangent_operator
+from fenics_fibers.physics.models import MODELS, reissner_relative_strains
+from fenics_fibers.physics.rotations import (
+    np_quat_exp,
+    np_quat_matrix,
+    np_quat_mul,
+    np_quaternion,
+    np_rotation_matrix,
+    np_rotation_vector,
+    rotation_matrix,
+    tangent_operator,
+)
 
 import basix.ufl  # noqa: E402
 import dolfinx.fem as fem  # noqa: E402
@@ -43,13 +52,20 @@ import dolfinx.fem.petsc  # noqa: E402,F401
 import dolfinx.la  # noqa: E402
 import ufl  # noqa: E402
 
-__all__ = ["Discretisation", "BeamSystem", "ROTATION_UPDATES"]
+__all__ = ["Discretisation", "BeamSystem", "ROTATION_UPDATES", "ROTATION_INTERPOLATIONS"]
 
 #: How rotations are carried between load steps: ``total`` (rotation vector from the
 #: reference; singular at 2 pi), ``incremental`` (rebase before every load step) or
 #: ``auto`` (rebase before a step once a nodal rotation exceeds :data:`AUTO_REBASE_ANGLE`;
 #: identical to ``total`` until then).
 ROTATION_UPDATES = ("total", "incremental", "auto")
+
+#: How the rotation field is built between the nodes of an element (``reissner`` model):
+#: ``relative`` (the rotation of the first end node times the exponential of the relative
+#: rotation of the two ends; objective, and a rebase leaves the energy unchanged; needs P1
+#: rotations) or ``vector`` (the rotation vector interpolated on top of a base rotation
+#: stored at the integration points; a rebase changes the energy slightly).
+ROTATION_INTERPOLATIONS = ("relative", "vector")
 
 #: Rotation (rad) beyond which ``auto`` rebases. A rebase leaves a residual of the order of
 #: |T(theta) - I| ~ theta^2/6 times the moments (the discrete rotation interpolation
@@ -121,6 +137,7 @@ class BeamSystem:
         material: Material (E in MPa, nu).
         discretisation: Element choice.
         rotation_update: See :data:`ROTATION_UPDATES`.
+        rotation_interpolation: See :data:`ROTATION_INTERPOLATIONS` (None: ``vector``).
         element_E: Optional Young's modulus per network element (MPa).
         energy: Energy density law ``f(strains, t0, EA, GAs, GJ, EI) -> {part: UFL expr}``
             (default :func:`~fenics_fibers.physics.energy.energy_density`); the parts
@@ -129,7 +146,8 @@ class BeamSystem:
 
     def __init__(self, nm: NetworkMesh, model: str = "reissner", material: Material | None = None,
                  discretisation: Discretisation | None = None, rotation_update: str = "auto",
-                 element_E: npt.ArrayLike | None = None, energy=energy_density):  # noqa: ANN001
+                 element_E: npt.ArrayLike | None = None, energy=energy_density,  # noqa: ANN001
+                 rotation_interpolation: str | None = None) -> None:
         if model not in MODELS:
             raise InputError(f"unknown beam model (choose from {', '.join(MODELS)})", field="model", value=model)
         if rotation_update not in ROTATION_UPDATES:
@@ -139,9 +157,18 @@ class BeamSystem:
         self.mesh = nm.mesh
         self.model = model
         self.material = material or Material()
-        self.disc = discretisation or Discretisation()
         strain_fn, self.has_rotations, self.nonlinear = MODELS[model]
         self.rotation_update = rotation_update if model == "reissner" else "total"
+        self.disc = discretisation or Discretisation()
+        if rotation_interpolation is None:
+            rotation_interpolation = "vector"
+        if rotation_interpolation not in ROTATION_INTERPOLATIONS:
+            raise InputError(f"choose from {', '.join(ROTATION_INTERPOLATIONS)}", field="rotation_interpolation",
+                             value=rotation_interpolation)
+        if rotation_interpolation == "relative" and self.disc.rotation_degree != 1:
+            raise InputError("the relative interpolation needs linear (P1) rotations; use vector",
+                             field="rotation_interpolation", value=rotation_interpolation)
+        self.rotation_interpolation = rotation_interpolation if model == "reissner" else "vector"
         mesh = self.mesh
         cell = mesh.basix_cell()
 
@@ -181,14 +208,28 @@ class BeamSystem:
         # --- quadrature and stored rotations (incremental form)
         q = self.disc.quadrature_degree
         self.dx = ufl.Measure("dx", domain=mesh, metadata={"quadrature_degree": q, "quadrature_rule": "default"})
-        self.Rn = self.Kn = None
-        if model == "reissner":
+        self.Rn = self.Kn = self.base = None
+        if model == "reissner" and self.rotation_interpolation == "relative":
+            self.base = fem.Function(fem.functionspace(mesh, basix.ufl.element("Lagrange", cell, 1, shape=(4,))),
+                                     name="base_rotation")
+            self._base_dofs = self._vertex_dofs_of(self.base.function_space)
+            self.base.x.array[:] = np.tile([1.0, 0.0, 0.0, 0.0], self.base.x.array.size // 4)
+            if self.disc.quadrature_points == 1:
+                xi = 0.5  # the one Gauss point is the midpoint
+            else:
+                xi = fem.Function(fem.functionspace(mesh, ("DG", 1)), name="xi")
+                xi_dofs = np.asarray(xi.function_space.dofmap.list)
+                xi.x.array[xi_dofs[:, 0]], xi.x.array[xi_dofs[:, 1]] = 0.0, 1.0
+            length = ufl.sqrt(sum(jac[i, 0] ** 2 for i in range(3)))
+            strains = reissner_relative_strains(self.u, self.theta, self.t0, self.base, xi, length)
+        elif model == "reissner":
             Qt = basix.ufl.quadrature_element(cell, value_shape=(3, 3), scheme="default", degree=q)
             Qv = basix.ufl.quadrature_element(cell, value_shape=(3,), scheme="default", degree=q)
             self.Rn = fem.Function(fem.functionspace(mesh, Qt), name="Rn")
             self.Kn = fem.Function(fem.functionspace(mesh, Qv), name="Kn")
             self._reset_stored_rotations()
-        strains = strain_fn(self.u, self.theta, self.t0, self.Rn, self.Kn)
+        if self.base is None:
+            strains = strain_fn(self.u, self.theta, self.t0, self.Rn, self.Kn)
         self.strains = strains
         s = self.sections
         self.density = energy(strains, self.t0, s["EA"], s["GAs"], s["GJ"], s["EI"])
@@ -207,7 +248,7 @@ class BeamSystem:
         self._cell_part_forms = {k: fem.form(v * qdg * self.dx) for k, v in self.density.items()}
         # nodal rotation matrices for output of total rotations (owned + ghost vertices)
         self._node_R = np.tile(np.eye(3), (len(nm.vertex_node), 1, 1))
-        if self.Rn is not None:
+        if self.Rn is not None and self.base is None:
             self._rebase_R = fem.Expression(rotation_matrix(self.theta) * self.Rn,
                                             self.Rn.function_space.element.interpolation_points)
             self._rebase_K = fem.Expression(
@@ -222,12 +263,16 @@ class BeamSystem:
     @cached_property
     def vertex_dofs(self) -> npt.NDArray[np.int32]:
         """Local dof index of every (local vertex, component): shape (num_vertices, 6)."""
-        topo = self.mesh.topology
-        c2v = topo.connectivity(1, 0).array.reshape(-1, 2)
         out = -np.ones((len(self.nm.vertex_node), 6), dtype=np.int32)
         for c, sub in enumerate(self._subs):
-            cd = np.asarray(sub.dofmap.list)[:, :2]
-            out[c2v.ravel(), c] = cd.ravel()
+            out[:, c] = self._vertex_dofs_of(sub)
+        return out
+
+    def _vertex_dofs_of(self, space: fem.FunctionSpace) -> npt.NDArray[np.int32]:
+        """Dofmap entry (block index for a blocked space) of every local vertex."""
+        c2v = self.mesh.topology.connectivity(1, 0).array.reshape(-1, 2)
+        out = -np.ones(len(self.nm.vertex_node), dtype=np.int32)
+        out[c2v.ravel()] = np.asarray(space.dofmap.list)[:, :2].ravel()
         return out
 
     @cached_property
@@ -327,16 +372,23 @@ class BeamSystem:
 
     def needs_rebase(self) -> bool:
         """Whether the rotation update rule asks for a rebase at the current state."""
-        if self.Rn is None or self.rotation_update == "total":
+        if (self.Rn is None and self.base is None) or self.rotation_update == "total":
             return False
         return self.rotation_update == "incremental" or self.max_rotation() > AUTO_REBASE_ANGLE
 
     def rebase(self) -> None:
-        """Store R = R(theta) R_n and K at the quadrature points; zero the rotation unknown.
+        """Make the current rotations the base and zero the rotation unknown.
 
-        Call only at a converged state. Afterwards the unknown rotation is the increment
-        from this state.
+        ``relative``: the nodal base rotations become :math:`R(\theta_I) B_I` (the energy is
+        unchanged to round-off). ``vector``: R = R(theta) R_n and K are stored at the
+        quadrature points (the energy changes slightly; call only at a converged state).
+        Afterwards the unknown rotation is the increment from this state.
         """
+        if self.base is not None:  # composed as quaternions: no matrix -> quaternion conversion
+            theta = self.w.x.array[self.vertex_dofs[:, 3:]]
+            self._set_node_quaternions(np_quat_mul(np_quat_exp(theta), self._node_q))
+            self._zero_rotations()
+            return
         if self.Rn is None:
             return
         Rnew = fem.Function(self.Rn.function_space)
@@ -347,19 +399,54 @@ class BeamSystem:
         self.Kn.x.array[:] = Knew.x.array
         theta = self.w.x.array[self.vertex_dofs[:, 3:]]
         self._node_R = np_rotation_matrix(theta) @ self._node_R
+        self._zero_rotations()
+
+    def _zero_rotations(self) -> None:
         for c in range(3, 6):  # every rotation dof (vertex and, for P2, edge dofs)
             self.w.x.array[np.asarray(self._subs[c].dofmap.list).ravel()] = 0.0
         self.w.x.scatter_forward()
 
+    @property
+    def _node_R(self) -> npt.NDArray[np.float64]:
+        """Base rotation matrix of every local vertex (owned and ghost), (num_vertices, 3, 3)."""
+        if self.base is not None:
+            return np_quat_matrix(self._node_q)
+        return self._node_R_array
+
+    @_node_R.setter
+    def _node_R(self, value: npt.NDArray[np.float64]) -> None:
+        if self.base is not None:
+            self._set_node_quaternions(np_quaternion(value))
+        else:
+            self._node_R_array = value
+
+    def _set_node_quaternions(self, q: npt.NDArray[np.float64]) -> None:
+        """Base rotations of the relative form, as unit quaternions per local vertex (the
+        field the energy reads, too)."""
+        self._node_q = q / np.linalg.norm(q, axis=1, keepdims=True)
+        self.base.x.array.reshape(-1, 4)[self._base_dofs] = self._node_q
+
+    @property
+    def node_quaternions(self) -> npt.NDArray[np.float64] | None:
+        """Base rotations of the relative form per local vertex (unit quaternions, scalar
+        first), or None for the other forms."""
+        return None if self.base is None else self._node_q
+
     def rotation_state(self) -> tuple[npt.NDArray, npt.NDArray, npt.NDArray] | None:
-        """Copy of the stored rotation state (R_n, K_n, nodal R), or None."""
+        """Copy of the stored rotation state (R_n, K_n, nodal R), or None; for the relative
+        form (None, None, nodal base quaternions)."""
+        if self.base is not None:
+            return None, None, self._node_q.copy()
         if self.Rn is None:
             return None
         return self.Rn.x.array.copy(), self.Kn.x.array.copy(), self._node_R.copy()
 
     def set_rotation_state(self, state: tuple[npt.NDArray, npt.NDArray, npt.NDArray] | None) -> None:
         """Restore a state from :meth:`rotation_state`."""
-        if state is None or self.Rn is None:
+        if state is None:
             return
-        self.Rn.x.array[:], self.Kn.x.array[:], self._node_R = state[0], state[1], state[2].copy()
+        if self.base is not None:
+            self._set_node_quaternions(state[2].copy())
+        elif self.Rn is not None:
+            self.Rn.x.array[:], self.Kn.x.array[:], self._node_R = state[0], state[1], state[2].copy()
 

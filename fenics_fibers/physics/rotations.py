@@ -37,6 +37,15 @@ __all__ = [
     "tangent_operator",
     "np_rotation_matrix",
     "np_rotation_vector",
+    "quat_mul",
+    "quat_conj",
+    "quat_exp",
+    "quat_log",
+    "quat_rotate_back",
+    "np_quaternion",
+    "np_quat_exp",
+    "np_quat_mul",
+    "np_quat_matrix",
 ]
 
 #: Below this angle (rad) the coefficients use their Taylor series.
@@ -80,6 +89,62 @@ def rotation_coefficients(theta: ufl.core.expr.Expr):  # noqa: ANN201
     return a1, a2, a3
 
 
+# Taylor coefficients in s^2 of arcsin(s)/s (up to s^12)
+_ASIN = [1.0, 1 / 6, 3 / 40, 5 / 112, 35 / 1152, 63 / 2816, 231 / 13312]
+# ... in x^2 of cos(x/2) and sin(x/2)/x (up to x^12)
+_QC = [1.0, -1 / 8, 1 / 384, -1 / 46080, 1 / 10321920, -1 / 3715891200, 1 / 1961990553600]
+_QS = [1 / 2, -1 / 48, 1 / 3840, -1 / 645120, 1 / 185794560, -1 / 81749606400, 1 / 51011754393600]
+
+
+def quat_mul(p: ufl.core.expr.Expr, q: ufl.core.expr.Expr) -> ufl.core.expr.Expr:
+    r"""Quaternion product :math:`p \otimes q` of 4-vectors (scalar first)."""
+    pv, qv = ufl.as_vector([p[1], p[2], p[3]]), ufl.as_vector([q[1], q[2], q[3]])
+    v = p[0] * qv + q[0] * pv + ufl.cross(pv, qv)
+    return ufl.as_vector([p[0] * q[0] - ufl.dot(pv, qv), v[0], v[1], v[2]])
+
+
+def quat_conj(q: ufl.core.expr.Expr) -> ufl.core.expr.Expr:
+    """Conjugate (inverse of a unit) quaternion."""
+    return ufl.as_vector([q[0], -q[1], -q[2], -q[3]])
+
+
+def quat_exp(theta: ufl.core.expr.Expr) -> ufl.core.expr.Expr:
+    r"""Unit quaternion :math:`(\cos(x/2), \sin(x/2)\, \theta / x)` of a rotation vector."""
+    x2 = ufl.dot(theta, theta)
+    small = ufl.lt(x2, TAYLOR_ANGLE**2)
+    x = ufl.sqrt(x2 + 1e-30)
+    c = ufl.conditional(small, _series(x2, _QC), ufl.cos(x / 2))
+    s = ufl.conditional(small, _series(x2, _QS), ufl.sin(x / 2) / x)
+    return ufl.as_vector([c, s * theta[0], s * theta[1], s * theta[2]])
+
+
+def quat_log(q: ufl.core.expr.Expr) -> ufl.core.expr.Expr:
+    r"""Rotation vector of a unit quaternion: angle :math:`2 \operatorname{atan2}(|v|, q_0)`
+    in :math:`[0, 2\pi)` (above :math:`\pi` when :math:`q_0 < 0`).
+
+    :math:`\log q = 2\, v \operatorname{atan2}(|v|, q_0) / |v|` with :math:`v` the vector
+    part; for :math:`|v|` below :data:`TAYLOR_ANGLE` and :math:`q_0 > 0` the factor is the
+    series of :math:`\arcsin s / s` in :math:`s^2 = v \cdot v` (no 0/0 at the identity). It is
+    singular at :math:`q = (-1, 0, 0, 0)` (a whole turn).
+    """
+    v = ufl.as_vector([q[1], q[2], q[3]])
+    s2 = ufl.dot(v, v)
+    s = ufl.sqrt(s2 + 1e-30)
+    small = ufl.And(ufl.lt(s2, TAYLOR_ANGLE**2), ufl.gt(q[0], 0))
+    factor = ufl.conditional(small, _series(s2, _ASIN), ufl.atan2(s, q[0]) / s)
+    return 2 * factor * v
+
+
+def quat_rotate_back(q: ufl.core.expr.Expr, a: ufl.core.expr.Expr, unit: bool = True) -> ufl.core.expr.Expr:
+    """:math:`R(q)^T a` for a quaternion q (normalised here if not ``unit``) and a 3-vector a."""
+    v = ufl.as_vector([q[1], q[2], q[3]])
+    c = ufl.cross(v, a)
+    if unit:
+        return a - 2 * q[0] * c + 2 * ufl.cross(v, c)
+    n2 = ufl.dot(q, q)
+    return a - (2 * q[0] * c - 2 * ufl.cross(v, c)) / n2
+
+
 def rotation_matrix(theta: ufl.core.expr.Expr) -> ufl.core.expr.Expr:
     """:math:`R(\\theta)` as a UFL expression."""
     a1, a2, _ = rotation_coefficients(theta)
@@ -121,6 +186,41 @@ def _np_skew(theta: npt.ArrayLike):  # noqa: ANN202
     p[..., 0, 1], p[..., 0, 2], p[..., 1, 2] = -th[..., 2], th[..., 1], -th[..., 0]
     p[..., 1, 0], p[..., 2, 0], p[..., 2, 1] = th[..., 2], -th[..., 1], th[..., 0]
     return th, x, p
+
+
+def np_quaternion(rot: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """Unit quaternions (scalar first) of rotation matrices, (..., 3, 3) -> (..., 4)."""
+    from scipy.spatial.transform import Rotation
+
+    r = np.asarray(rot, dtype=np.float64)
+    xyzw = Rotation.from_matrix(r.reshape(-1, 3, 3)).as_quat()
+    return np.concatenate([xyzw[:, 3:], xyzw[:, :3]], axis=1).reshape(r.shape[:-2] + (4,))
+
+
+def np_quat_exp(theta: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """Unit quaternions (scalar first) of rotation vectors, (..., 3) -> (..., 4)."""
+    th = np.asarray(theta, dtype=np.float64)
+    x = np.linalg.norm(th, axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        s = np.where(x < 1e-4, 0.5 - x**2 / 48, np.sin(x / 2) / x)
+    return np.concatenate([np.cos(x / 2), s * th], axis=-1)
+
+
+def np_quat_mul(p: npt.ArrayLike, q: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """Quaternion products p q (scalar first), (..., 4) x (..., 4) -> (..., 4)."""
+    p, q = np.asarray(p, dtype=np.float64), np.asarray(q, dtype=np.float64)
+    w = p[..., :1] * q[..., :1] - np.sum(p[..., 1:] * q[..., 1:], axis=-1, keepdims=True)
+    v = p[..., :1] * q[..., 1:] + q[..., :1] * p[..., 1:] + np.cross(p[..., 1:], q[..., 1:])
+    return np.concatenate([w, v], axis=-1)
+
+
+def np_quat_matrix(q: npt.ArrayLike) -> npt.NDArray[np.float64]:
+    """Rotation matrices of unit quaternions (scalar first), (..., 4) -> (..., 3, 3)."""
+    q = np.asarray(q, dtype=np.float64)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    return np.stack([np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+                     np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+                     np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], -2)
 
 
 def np_rotation_vector(rot: npt.ArrayLike) -> npt.NDArray[np.float64]:

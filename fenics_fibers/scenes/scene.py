@@ -62,7 +62,8 @@ class Scene:
         radius: Fiber radius override (um) or None.
         sections: ``[(fiber ids, radius um or None, E MPa or None)]`` overrides.
         E, nu: Material (MPa, -).
-        model, element, rotation_update: Beam model and discretisation.
+        model, element, rotation_update, rotation_interpolation: Beam model and
+            discretisation (:class:`~fenics_fibers.physics.beam.BeamSystem`).
         supports, loads: Boundary conditions.
         steps: Recorded values of the load parameter t (increasing from 0).
         solver: Solver options (keys of NewtonOptions and ContinuationOptions, and the
@@ -83,6 +84,7 @@ class Scene:
     model: str = "reissner"
     element: str = "P1P1"
     rotation_update: str = "auto"
+    rotation_interpolation: str | None = None
     solver: dict[str, Any] = field(default_factory=dict)
     fields: bool = True
     groups: list[str] | None = None
@@ -188,8 +190,9 @@ def parse_scene(data: dict[str, Any], source: str | os.PathLike | None = None) -
                          field=f"{where}.radius")
         sections.append((fibers, ck.positive(sec["radius"], f"{where}.radius") if "radius" in sec else None,
                          ck.positive(sec["E"], f"{where}.E") if "E" in sec else None))
-    model = ck.table(data.get("model", {}), "model", {"name": str, "element": str, "rotation_update": str})
-    from fenics_fibers.physics.beam import ROTATION_UPDATES, Discretisation
+    model = ck.table(data.get("model", {}), "model", {"name": str, "element": str, "rotation_update": str,
+                                                      "rotation_interpolation": str})
+    from fenics_fibers.physics.beam import ROTATION_INTERPOLATIONS, ROTATION_UPDATES, Discretisation
     from fenics_fibers.physics.models import MODELS
 
     name = model.get("name", "reissner")
@@ -204,6 +207,13 @@ def parse_scene(data: dict[str, Any], source: str | os.PathLike | None = None) -
     rot = model.get("rotation_update", "auto")
     if rot not in ROTATION_UPDATES:
         raise SceneError(f"use {', '.join(ROTATION_UPDATES)}", file=file, field="model.rotation_update", value=rot)
+    interp = model.get("rotation_interpolation")
+    if interp is not None and interp not in ROTATION_INTERPOLATIONS:
+        raise SceneError(f"use {', '.join(ROTATION_INTERPOLATIONS)}", file=file,
+                         field="model.rotation_interpolation", value=interp)
+    if interp == "relative" and Discretisation.parse(element).rotation_degree != 1:
+        raise SceneError("the relative interpolation needs linear rotations (P1P1, P2P1); use vector", file=file,
+                         field="model.rotation_interpolation", value=interp)
     supports = []
     for i, sup in enumerate(data.get("support", [])):
         where = f"support[{i}]"
@@ -241,7 +251,8 @@ def parse_scene(data: dict[str, Any], source: str | os.PathLike | None = None) -
     if not mesh_path.is_absolute():
         mesh_path = base / mesh_path
     return Scene(mesh=mesh_path, steps=steps, supports=supports, loads=loads, radius=radius, sections=sections,
-                 E=E, nu=nu, model=name, element=element, rotation_update=rot, solver=dict(solver),
+                 E=E, nu=nu, model=name, element=element, rotation_update=rot, rotation_interpolation=interp,
+                 solver=dict(solver),
                  fields=out.get("fields", True), groups=out.get("groups"), source=file)
 
 
@@ -322,7 +333,7 @@ def run_scene(scene: Scene, out_dir: str | os.PathLike, comm: Any = None) -> lis
     nm = create_network_mesh(net, comm)
     system = BeamSystem(nm, model=scene.model, material=Material(scene.E, scene.nu),
                         discretisation=Discretisation.parse(scene.element), rotation_update=scene.rotation_update,
-                        element_E=element_E)
+                        rotation_interpolation=scene.rotation_interpolation, element_E=element_E)
     constraints = [Constraint(s.group, s.components, s.value) for s in scene.supports]
     loads = [NodalLoad(ld.group, force=lambda t, f=ld.force: [c(t) for c in f],
                        moment=lambda t, m=ld.moment: [c(t) for c in m]) for ld in scene.loads]

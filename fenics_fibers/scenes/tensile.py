@@ -127,6 +127,10 @@ class TensileOptions:
         model: ``reissner``, ``linear`` or ``truss``.
         element: Discretisation label (``P1P1``, ``P2P1``, ``P2P1-q3``...).
         rotation_update: ``auto``, ``total`` or ``incremental``.
+        rotation_interpolation: ``vector`` (the default; None means it too) or ``relative``
+            (objective, path independent: the energy is the same under every rotation
+            update; linear rotations only), see
+            :data:`~fenics_fibers.physics.beam.ROTATION_INTERPOLATIONS` and docs/solver.md.
         E: Young's modulus, MPa.
         nu: Poisson ratio.
         radius: Fiber radius in um overriding the network's, or None.
@@ -151,6 +155,7 @@ class TensileOptions:
     model: str = "reissner"
     element: str = "P1P1"
     rotation_update: str = "auto"
+    rotation_interpolation: str | None = None
     E: float = 10.0
     nu: float = 0.3
     radius: float | None = None
@@ -288,7 +293,7 @@ class TensileTest:
         extra = {} if energy is None else {"energy": energy}
         self.system = BeamSystem(self.nm, model=o.model, material=Material(o.E, o.nu),
                                  discretisation=Discretisation.parse(o.element), rotation_update=o.rotation_update,
-                                 **extra)
+                                 rotation_interpolation=o.rotation_interpolation, **extra)
         self.supports = self._supports()
         L, comp = self.L, ["ux", "uy", "uz"][self.axis]
         loaded = [Constraint(self.loaded, [comp], lambda lam: lam * L)]
@@ -436,7 +441,10 @@ class TensileTest:
         opts.pop("descent", None)
         # likewise the boundary options at their defaults, which were the only behaviour
         # before they were options
-        for key, default in (("grips", "sliding"), ("held_rotations", "none")):
+        # ``vector`` was the only rotation interpolation before it was an option
+        if opts.get("model") == "reissner":
+            opts["rotation_interpolation"] = opts.get("rotation_interpolation") or "vector"
+        for key, default in (("grips", "sliding"), ("held_rotations", "none"), ("rotation_interpolation", "vector")):
             if opts.get(key) == default:
                 opts.pop(key)
         if not schedule:

@@ -100,8 +100,8 @@ def gather_state(problem: StaticProblem) -> dict[str, npt.NDArray[np.float64]]:
 
     Returns:
         ``{"lam", "w_vertex" (N, 6), "w_cell" (M, k) for cell-interior dofs (P2),
-        "Rn" (M, q, 9), "Kn" (M, q, 3), "node_R" (N, 9)}`` (the last three only for
-        the Reissner model).
+        "Rn" (M, q, 9), "Kn" (M, q, 3), "node_R" (N, 9)}`` (``node_R`` for the Reissner
+        model, ``Rn`` and ``Kn`` only with its ``vector`` rotation interpolation).
     """
     s = problem.system
     nm = s.nm
@@ -119,10 +119,15 @@ def gather_state(problem: StaticProblem) -> dict[str, npt.NDArray[np.float64]]:
         fR[owned_el], fK[owned_el] = s.Rn.x.array[iR], s.Kn.x.array[iK]
         out["Rn"] = comm.allreduce(fR, op=MPI.SUM)
         out["Kn"] = comm.allreduce(fK, op=MPI.SUM)
+    if s.rotation_state() is not None:
         nv = nm.num_owned_vertices
         nodeR = np.zeros((net.num_nodes, 9))
         nodeR[nm.vertex_node[:nv]] = s._node_R[:nv].reshape(-1, 9)
         out["node_R"] = comm.allreduce(nodeR, op=MPI.SUM)
+        if s.node_quaternions is not None:  # exact, where node_R -> quaternion loses digits near pi
+            nodeq = np.zeros((net.num_nodes, 4))
+            nodeq[nm.vertex_node[:nv]] = s.node_quaternions[:nv]
+            out["node_q"] = comm.allreduce(nodeq, op=MPI.SUM)
     return out
 
 
@@ -139,5 +144,8 @@ def scatter_state(problem: StaticProblem, data: dict[str, npt.NDArray[np.float64
         iR, iK = _qpoint_index(s.Rn, 9), _qpoint_index(s.Kn, 3)
         s.Rn.x.array[iR] = np.asarray(data["Rn"])[nm.cell_element[: len(iR)]]
         s.Kn.x.array[iK] = np.asarray(data["Kn"])[nm.cell_element[: len(iK)]]
+    if s.node_quaternions is not None and "node_q" in data:
+        s.set_rotation_state((None, None, np.asarray(data["node_q"])[nm.vertex_node].copy()))
+    elif s.rotation_state() is not None and "node_R" in data:
         s._node_R = np.asarray(data["node_R"])[nm.vertex_node].reshape(-1, 3, 3).copy()
     problem.set_load(float(data["lam"]))
