@@ -105,7 +105,7 @@ def write(rows: list[dict], args: argparse.Namespace, comm) -> None:  # noqa: AN
     RESULTS.mkdir(exist_ok=True)
     stem = RESULTS / (f"rotation_interpolation_c{args.cells}{'' if args.radius is None else f'_r{args.radius:g}'}"
                       f"{'' if args.elements_per_fiber == 2 else f'_e{args.elements_per_fiber}'}")
-    with open(stem.with_suffix(".csv"), "w", newline="") as f:
+    with open(f"{stem}.csv", "w", newline="") as f:
         w = csv.DictWriter(f, fieldnames=list(rows[0]))
         w.writeheader()
         w.writerows(rows)
@@ -127,7 +127,7 @@ def write(rows: list[dict], args: argparse.Namespace, comm) -> None:  # noqa: AN
                      f"{r['released_uN_um']:.2e} | {r['factorizations']} | {r['newton_iterations']} | "
                      f"{r['cpu_s']:.1f} | {r['wall_s']:.1f} | {rel} | "
                      f"{r['max_rotation_rad']:.2f} |")
-    stem.with_suffix(".md").write_text("\n".join(lines) + "\n")
+    Path(f"{stem}.md").write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
 
 
