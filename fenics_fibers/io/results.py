@@ -23,7 +23,7 @@ import numpy.typing as npt
 from fenics_fibers.errors import InputError
 from fenics_fibers.io.atomic import atomic_path, ensure_dir, write_text
 
-__all__ = ["ResultFolder", "read_csv", "read_pvd", "package_versions", "machine_description"]
+__all__ = ["ResultFolder", "read_csv", "read_pvd", "package_versions", "machine_description", "rank_agreement"]
 
 
 def _fmt(v: Any) -> str:
@@ -79,6 +79,24 @@ def machine_description() -> str:
     except OSError:
         pass
     return f"{cpu}, {os.cpu_count()} cores, {platform.system()} {platform.release()}"
+
+
+def rank_agreement(first_snap: float | None, parameter: str = "strain") -> str:
+    """What a run's results share with the same run on another number of ranks (for meta.json).
+
+    Args:
+        first_snap: Load parameter of the run's first snap-through (energy descent), or None.
+        parameter: Name of the load parameter in the message.
+
+    Returns:
+        One sentence: identical to round-off where no snap has happened; past the first
+        snap the branch a descent lands on can depend on the rank count.
+    """
+    if first_snap is None:
+        return "identical to round-off on any number of ranks (no snap-through in this run)"
+    return (f"identical to round-off on any number of ranks up to the first snap-through ({parameter} "
+            f"{first_snap:.6g}); past it the descents can land on other branches on another number of ranks "
+            "(measured on a 4^3 network: stress up to 0.6 %, probe k up to 29 % apart; docs/solver.md)")
 
 
 def package_versions() -> dict[str, str]:

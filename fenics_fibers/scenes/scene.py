@@ -400,6 +400,10 @@ def run_scene(scene: Scene, out_dir: str | os.PathLike, comm: Any = None) -> lis
         restore(problem, last_good[0])
         save_failure(out, problem, meta, exc)
         raise
+    from fenics_fibers.io.results import rank_agreement
+
     out.write_json("meta.json", {**meta, "status": "complete", "counters": cont.counters,
-                                 "snaps": [s.__dict__ for s in cont.snaps]})
+                                 "snaps": [s.__dict__ for s in cont.snaps],
+                                 "rank_agreement": rank_agreement(min((s.lam_to for s in cont.snaps), default=None),
+                                                                  "load parameter t")})
     return energy_rows

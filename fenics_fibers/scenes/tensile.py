@@ -42,7 +42,7 @@ import numpy as np
 from fenics_fibers._mpi import MPI
 from fenics_fibers.analysis.curves import critical_strain, finite_difference_modulus, probe_summary
 from fenics_fibers.errors import FibersError, InputError
-from fenics_fibers.io.results import ResultFolder, package_versions
+from fenics_fibers.io.results import ResultFolder, package_versions, rank_agreement
 from fenics_fibers.mesh import create_network_mesh
 from fenics_fibers.network.model import Network
 from fenics_fibers.network.stats import fiber_vectors, nematic_order, network_statistics
@@ -680,7 +680,9 @@ class TensileTest:
                 "nodes": [len(b) for b in self.bead_nodes],
                 "note": "beads are rigid only while probing (their fibers are free during the stretch)"},
             "box_um": self.network.box.tolist(), "cross_section_um2": self.area,
-            "ranks": self.comm.size, "dofs": self.system.V.dofmap.index_map.size_global * self.system.V.dofmap.index_map_bs,
+            "ranks": self.comm.size,
+            "rank_agreement": rank_agreement(min((sn.lam_to for sn in self.continuation.snaps), default=None)),
+            "dofs": self.system.V.dofmap.index_map.size_global * self.system.V.dofmap.index_map_bs,
             "eps_cr": eps, "timings_s": self.timings, "counters": self.continuation.counters,
             "snaps": [asdict(sn) for sn in self.continuation.snaps], "versions": package_versions(),
         }
