@@ -7,7 +7,7 @@
 # %% [markdown]
 # # Virtual beads and optical tweezers on one axis
 #
-# The seed measures local stiffness with 3.5 um beads in optical traps and simulates it
+# The paper measures local stiffness with 3.5 um beads in optical traps and simulates it
 # with single-node displacements. Here both sides meet:
 #
 # 1. **Simulation.** Rigid beads of radius $a = 1.75$ um sit in a network that is
@@ -19,7 +19,7 @@
 # 2. **Measurement.** For each simulated bead, strain and direction we synthesise what
 #    the tweezers would record: the trap oscillates at $f = 2$ Hz with 1 um amplitude and
 #    the bead follows $X_{bead} = \kappa X_{trap}/(\kappa + 6\pi a G^*)$ with
-#    $G^* = G_{eff}(1 + 0.2 i)$, plus noise and drift. Eq. 1 of the seed,
+#    $G^* = G_{eff}(1 + 0.2 i)$, plus noise and drift. Eq. 1 of the paper,
 #    $G = \mathrm{Re}\{\kappa/(6\pi a)\,(A_{trap}/A_{bead}\, e^{i\Delta\phi} - 1)\}$, recovers $G$.
 #
 # One plot then shows the fold change $G(\varepsilon)/G(0)$ in $x$ and $y$ from the beads

@@ -5,9 +5,9 @@
 # ---
 
 # %% [markdown]
-# # Optical-tweezers microrheology of a stretched gel (seed Eq. 1)
+# # Optical-tweezers microrheology of a stretched gel (paper Eq. 1)
 #
-# In the seed experiment (Koren et al., Methods 2.1.2) a bead of radius $a$ embedded in a
+# In the paper's experiment (Koren et al., Methods 2.1.2) a bead of radius $a$ embedded in a
 # fibrin gel is held in an optical trap of stiffness $\kappa$. The trap is oscillated for
 # 5 s at $f = 2$ Hz with an amplitude of 1 um, along the stretch axis $y$ and along the
 # perpendicular axis $x$, at gel strains from 0 to 33 %. The local modulus follows from the
@@ -67,7 +67,7 @@ out.mkdir(parents=True, exist_ok=True)
 # Trap stiffness $\kappa = 2\times10^{-4}$ uN/um (0.2 pN/nm), beads of 3.5 um diameter
 # ($a = 1.75$ um), $f = 2$ Hz for 5 s, trap amplitude 1 um, positions tracked by the camera
 # at 30 Hz (15 samples per period). Three gels with 15 beads each, strains 0-33 % in
-# 5.5 % steps, as in seed Fig. 1.
+# 5.5 % steps, as in the paper's Fig. 1.
 
 # %%
 kappa = 2e-4  # uN/um
@@ -85,7 +85,7 @@ rng = np.random.default_rng(2024)
 # $G_0 \sim 20$ Pa (log-normal, 40 % spread, a little stiffer along $y$ for some beads),
 # and an exponential stiffening $G'(\varepsilon) = G_0\, e^{s\varepsilon}$ with per-bead rates
 # around $s_y = 7$ and $s_x = 3.4$: fold changes of about 4.7 ($y$) and 2.1 ($x$) at 22 %
-# strain, anisotropies of about 2.3 at 22 % and 3.5 at 33 %, the range of seed Fig. 1D-E.
+# strain, anisotropies of about 2.3 at 22 % and 3.5 at 33 %, the range of the paper's Fig. 1D-E.
 # The loss tangent is $G''/G' = 0.15$.
 
 # %%
@@ -169,7 +169,7 @@ plt.close(fig)
 # `run_microrheology` is what `fenics-fibers microrheology DATA.csv --trap-stiffness 2e-4
 # --bead-radius 1.75 --frequency 2 --out DIR` runs. Per bead and direction the fold change is
 # $G'(\varepsilon) / G'(0)$, the Y/X anisotropy is $\mathrm{FC}_y / \mathrm{FC}_x$ of the
-# same bead, and, as in seed Fig. 1D-E, the points are the mean over samples of the bead
+# same bead, and, as in the paper's Fig. 1D-E, the points are the mean over samples of the bead
 # means of each sample, with the standard error over samples.
 
 # %%

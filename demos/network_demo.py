@@ -7,7 +7,7 @@
 # %% [markdown]
 # # A fiber network, from generation to picture
 #
-# This demo builds the network of the seed study (Koren et al., Methods 2.2.1):
+# This demo builds the network of the paper's study (Koren et al., Methods 2.2.1):
 #
 # 1. an FCC lattice of $n^3$ cubic cells of edge $a$ (here $n = 10$, $a = 9.5$ um, a
 #    95 um box), each interior site bonded to its 12 nearest neighbours;
@@ -18,8 +18,8 @@
 #    for nodes on a face), which gives a spread of fiber lengths and orientations;
 # 4. every fiber split into two straight beam elements.
 #
-# It prints the statistics of seed Fig. S2 and the initial nematic order parameter
-# $S = \frac12 \langle 3 \cos^2\theta - 1 \rangle$ (seed Eq. 8, $\theta$ the angle to
+# It prints the statistics of the paper's Fig. S2 and the initial nematic order parameter
+# $S = \frac12 \langle 3 \cos^2\theta - 1 \rangle$ (paper Eq. 8, $\theta$ the angle to
 # the stretch axis $y$), and writes the network file, a picture and the histograms.
 #
 # Run: `python demos/network_demo.py --out demo-output` (add `--quick` for a small one).
@@ -70,7 +70,7 @@ render_network(network, out / "network.png", field=network.fiber_length[network.
                title="fiber length (um)")
 
 # %% [markdown]
-# Connectivity histogram (seed Fig. S2B) and fiber length histogram (Fig. S2C).
+# Connectivity histogram (paper Fig. S2B) and fiber length histogram (Fig. S2C).
 
 # %%
 fig, (a1, a2) = plt.subplots(1, 2, figsize=(9, 3.5))

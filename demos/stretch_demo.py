@@ -7,7 +7,7 @@
 # %% [markdown]
 # # Stretching a fiber network, and probing it locally
 #
-# This demo is the seed study in miniature (Koren et al., Methods 2.2): a diluted FCC
+# This demo is the paper's study in miniature (Koren et al., Methods 2.2): a diluted FCC
 # network of welded, geometrically exact beams is stretched along $y$, and at every
 # recorded strain a few central crosslinks are probed to measure the local stiffness a
 # cell would feel.

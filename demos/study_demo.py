@@ -7,7 +7,7 @@
 # %% [markdown]
 # # A reduced parameter study: connectivity and fiber thickness
 #
-# The seed asks how the mean connectivity $\langle z \rangle$ and the fiber diameter $D_f$
+# The paper asks how the mean connectivity $\langle z \rangle$ and the fiber diameter $D_f$
 # change global and local stiffening. A study is a grid of tensile tests; each run
 # records, at every strain $\varepsilon$,
 #
@@ -20,7 +20,7 @@
 #   $A = [k_y(\varepsilon)/k_y(0)] / [k_x(\varepsilon)/k_x(0)]$ per node.
 #
 # Here: two connectivities, two diameters, one seed, small networks, so that it runs in a
-# few minutes; `benchmarks/study_paper.toml` is the full grid of the seed.
+# few minutes; `benchmarks/study_paper.toml` is the full grid of the paper.
 
 # %%
 import argparse

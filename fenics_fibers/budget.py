@@ -18,7 +18,7 @@ __all__ = ["LIMITS", "check_count", "estimate_network_size", "check_network_size
 
 #: (warn above, refuse above) for each kind of work.
 LIMITS: dict[str, tuple[float, float]] = {
-    "recorded strains": (1_000, 10_000),       # the seed records 25; each record is a probe set + fields
+    "recorded strains": (1_000, 10_000),       # the paper records 25; each record is a probe set + fields
     "load steps": (1_000, 10_000),             # recorded load values of a scene
     "lattice sites": (1e5, 5e5),               # generation: paper preset 4.6e3 (2 s), 20 cells 3.4e4 (11 s)
     "unknowns": (1e6, 1e7),                    # dofs of the beam problem (the paper preset: ~7e4)

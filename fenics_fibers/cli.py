@@ -105,7 +105,7 @@ def add_force_option(p: argparse.ArgumentParser) -> None:
 def _network_command(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("network", help="generate a diluted FCC fiber network (.msh)",
                        description="Generate a random fiber network: FCC lattice, bond dilution to a "
-                       "target mean connectivity after pruning, node jitter (seed Methods 2.2.1).")
+                       "target mean connectivity after pruning, node jitter (paper Methods 2.2.1).")
     p.add_argument("--preset", default="paper", help="parameter preset: paper, small, lattice19, tiny "
                    "(default: paper); options below override it")
     p.add_argument("--cells", type=int, help="FCC cells per axis (>= 2)")

@@ -1,2 +1,2 @@
 """Post-processing of experiments and simulations: critical strain, fold changes, microrheology,
-the seed's energy estimators."""
+the paper's energy estimators."""

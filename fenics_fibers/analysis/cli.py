@@ -1,4 +1,4 @@
-"""The ``fenics-fibers microrheology`` command (optical-tweezers analysis, seed Eq. 1).
+"""The ``fenics-fibers microrheology`` command (optical-tweezers analysis, the paper's Eq. 1).
 
 ``fenics-fibers microrheology DATA.csv --trap-stiffness K --bead-radius A --frequency F --out DIR``
 reads trap and bead traces, fits amplitude and phase at F, evaluates
@@ -50,7 +50,7 @@ def parse_number(text: str, option: str, *, integer: bool = False, positive: boo
 @register
 def _microrheology_command(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "microrheology", help="optical-tweezers microrheology: G, fold changes, anisotropy (seed Eq. 1)",
+        "microrheology", help="optical-tweezers microrheology: G, fold changes, anisotropy (paper Eq. 1)",
         description="Fit trap and bead oscillations (a cos + b sin + polynomial drift) at the driving "
         "frequency and compute G = Re{kappa/(6 pi a) (A_trap/A_bead exp(i dphi) - 1)} per bead and "
         "direction, fold changes against strain 0, Y/X anisotropy and mean +- s.e. over beads and samples. "

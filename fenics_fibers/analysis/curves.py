@@ -5,7 +5,7 @@
 * :func:`finite_difference_modulus`: :math:`d\\sigma/d\\varepsilon` from the recorded
   stress curve (central differences; one-sided at the ends), to check the tangent modulus.
 * :func:`probe_summary`: fold change per direction and Y/X anisotropy per node, with mean
-  and standard error over nodes (seed Fig. 4-5).
+  and standard error over nodes (paper Fig. 4-5).
 """
 
 from __future__ import annotations
@@ -67,7 +67,7 @@ def probe_summary(probe_rows: Sequence[dict]) -> list[dict]:
     Returns:
         Rows ``{strain, method, quantity, mean, se, n}`` with quantity ``fold_change_x``,
         ``fold_change_y``, ``k_x``, ``k_y`` (uN/um) and ``anisotropy_yx`` (fold change y /
-        fold change x of each node, as in the seed).
+        fold change x of each node, as in the paper).
     """
     by = defaultdict(dict)
     for r in probe_rows:

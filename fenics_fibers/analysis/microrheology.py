@@ -1,4 +1,4 @@
-"""Optical-tweezers microrheology: local shear modulus from trap and bead traces (seed Eq. 1).
+"""Optical-tweezers microrheology: local shear modulus from trap and bead traces (paper Eq. 1).
 
 The trap is oscillated along one axis at frequency ``f`` and the bead follows it. Both
 time series are fitted by linear least squares with
@@ -19,13 +19,13 @@ the trap and in a viscoelastic medium of complex modulus ``G* = G' + i G''``,
 
     kappa (x_trap - x_bead) = 6 pi a G* x_bead   =>   X_bead = kappa X_trap / (kappa + 6 pi a G*),
 
-so ``G* = kappa / (6 pi a) (A_trap / A_bead exp(i dphi) - 1)`` and seed Eq. 1 is its real
+so ``G* = kappa / (6 pi a) (A_trap / A_bead exp(i dphi) - 1)`` and the paper's Eq. 1 is its real
 part, ``G = G'``. Units: kappa in uN/um, a in um, so kappa / (6 pi a) is in uN/um^2 = MPa;
 the tables report G in Pa (1 MPa = 1e6 Pa).
 
 Fold changes are taken per bead and direction against the same bead and direction at
 strain 0; the Y/X anisotropy of a bead is ``fold_change_y / fold_change_x`` (y is the
-stretch axis, as in the seed). Summaries follow seed Fig. 1D-E: mean over the beads of a
+stretch axis, as in the paper). Summaries follow the paper's Fig. 1D-E: mean over the beads of a
 sample, then mean +- standard error over samples (the pooled mean +- s.e. over all beads
 is reported too).
 
@@ -205,7 +205,7 @@ class MeasurementResult:
         bead: Harmonic fit of the bead position.
         trap_stiffness: kappa in uN/um.
         bead_radius: a in um.
-        modulus_MPa: Complex modulus ``G* = G' + i G''`` in MPa; ``G'`` is seed Eq. 1.
+        modulus_MPa: Complex modulus ``G* = G' + i G''`` in MPa; ``G'`` is the paper's Eq. 1.
         storage_se_MPa: Standard error of ``G'`` in MPa (from the fit covariances).
         loss_se_MPa: Standard error of ``G''`` in MPa.
     """
@@ -231,12 +231,12 @@ class MeasurementResult:
 
     @property
     def G_MPa(self) -> float:
-        """Storage modulus G (seed Eq. 1) in MPa."""
+        """Storage modulus G (paper Eq. 1) in MPa."""
         return float(self.modulus_MPa.real)
 
     @property
     def G_Pa(self) -> float:
-        """Storage modulus G (seed Eq. 1) in Pa."""
+        """Storage modulus G (paper Eq. 1) in Pa."""
         return self.G_MPa * PA_PER_MPA
 
     @property
@@ -450,7 +450,7 @@ def analyse_measurement(time_s: npt.ArrayLike, trap_um: npt.ArrayLike, bead_um: 
                         trap_stiffness: float, bead_radius: float, frequency: float, drift_degree: int = 1,
                         min_samples_per_period: float = 4.0, key: MeasurementKey | None = None,
                         file: Any = None, min_trap_snr: float = 3.0) -> MeasurementResult:
-    """Fit trap and bead traces at ``frequency`` and evaluate seed Eq. 1.
+    """Fit trap and bead traces at ``frequency`` and evaluate the paper's Eq. 1.
 
     Args:
         time_s: Sample times in s.
@@ -768,7 +768,7 @@ def summary_table(beads: Iterable[Mapping[str, Any]],
                   quantities: Sequence[str] = SUMMARY_QUANTITIES) -> list[dict[str, Any]]:
     """Mean +- standard error per strain: over the beads of each sample, over samples, and pooled.
 
-    As in seed Fig. 1D-E: first the mean over the beads of a sample (``level = "sample"``),
+    As in the paper's Fig. 1D-E: first the mean over the beads of a sample (``level = "sample"``),
     then the mean +- s.e. of these per-sample means over samples (``level = "samples"``).
     ``level = "beads"`` pools all beads of all samples.
 
@@ -808,7 +808,7 @@ def summary_table(beads: Iterable[Mapping[str, Any]],
 # ---------------------------------------------------------------------- plot
 def plot_summary(summary: Iterable[Mapping[str, Any]], path: str | os.PathLike,
                  title: str | None = None) -> Path:
-    """PNG of fold change (x and y) and Y/X anisotropy against strain (seed Fig. 1D-E), atomically.
+    """PNG of fold change (x and y) and Y/X anisotropy against strain (paper Fig. 1D-E), atomically.
 
     Points are the mean over samples of the per-sample bead means; error bars are the
     standard error over samples, or over beads where there is a single sample. Thin lines

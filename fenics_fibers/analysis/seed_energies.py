@@ -1,6 +1,6 @@
-r"""The seed's energy estimators (Koren et al., Methods 2.2, Eqs. 5-7), from a deformed network.
+r"""The paper's energy estimators (Koren et al., Methods 2.2, Eqs. 5-7), from a deformed network.
 
-The seed does not integrate the beams' strain energy: it post-processes the nodal output of
+The paper does not integrate the beams' strain energy: it post-processes the nodal output of
 Abaqus (positions and the total rotation vectors ``UR``) element by element,
 
 .. math::
@@ -20,9 +20,9 @@ the rotations are small: for nodes that have both turned by a large angle it ove
 relative rotation (the inverse of the exponential map's differential), so Eq. 6 over-states
 the bending energy of fibers that have re-oriented. fenics-fibers' own energies
 (:meth:`~fenics_fibers.physics.beam.BeamSystem.energies`) integrate the exact strain measures;
-these estimators exist to compare with the seed on its own terms (docs/results.md).
+these estimators exist to compare with the paper on its own terms (docs/results.md).
 
-The seed does not say whether :math:`s_i` and :math:`l_i` are the reference or the current
+The paper does not say whether :math:`s_i` and :math:`l_i` are the reference or the current
 element axis and length. ``axis`` chooses the axis (default: current, as Abaqus reports beam
 section quantities in the current frame); the length :math:`l_i` of Eqs. 5-7 is taken as the
 reference length (the other choice changes the sums by the order of the axial strain).
@@ -48,7 +48,7 @@ __all__ = ["read_record", "seed_energies", "seed_energies_from_vtu"]
 def seed_energies(reference: npt.ArrayLike, displacement: npt.ArrayLike, rotation: npt.ArrayLike,
                   elements: npt.ArrayLike, radius: npt.ArrayLike, E: float, nu: float,
                   axis: str = "current") -> dict[str, float]:
-    """The seed's Eqs. 5-7 summed over the elements.
+    """The paper's Eqs. 5-7 summed over the elements.
 
     Args:
         reference: Reference node coordinates (N, 3), um.
@@ -125,7 +125,7 @@ def read_record(path: str | os.PathLike) -> dict:
 
 def seed_energies_from_vtu(path: str | os.PathLike, E: float, nu: float,
                            axis: str = "current") -> dict[str, dict[str, float]]:
-    """The seed's estimators and fenics-fibers' own energies of one record's VTU file.
+    """The paper's estimators and fenics-fibers' own energies of one record's VTU file.
 
     Args:
         path: A ``fields/*.vtu`` file of a run (see :func:`read_record`).

@@ -1,4 +1,4 @@
-"""Random fiber networks from a diluted, jittered FCC lattice (seed Methods 2.2.1).
+"""Random fiber networks from a diluted, jittered FCC lattice (paper Methods 2.2.1).
 
 Recipe:
 
@@ -16,7 +16,7 @@ Recipe:
 4. Every surviving bond is a straight fiber split into ``elements_per_fiber`` equal
    elements.
 
-The result depends only on the parameters and the seed (numpy's PCG64), never on
+The result depends only on the parameters and the paper (numpy's PCG64), never on
 the number of MPI ranks: generation runs on one process.
 """
 
@@ -60,12 +60,12 @@ class LatticeParameters:
     Args:
         cells: Conventional FCC cells along each axis (>= 2).
         cell_size: Edge of one cubic cell, in um. The box is ``cells * cell_size``.
-        z: Target mean connectivity after pruning (2 <= z < 12; the seed uses 3.7, 5.0).
+        z: Target mean connectivity after pruning (2 <= z < 12; the paper uses 3.7, 5.0).
         jitter: Radius of the ball each node moves in, in um. ``None`` means the
-            lattice bond length ``cell_size / sqrt(2)`` (the seed: "a spherical region of
+            lattice bond length ``cell_size / sqrt(2)`` (the paper: "a spherical region of
             a radius equal to the fiber length").
         radius: Fiber radius in um (see :data:`RadiusSpec`).
-        elements_per_fiber: Straight elements per fiber (seed: 2).
+        elements_per_fiber: Straight elements per fiber (paper: 2).
         min_fiber_length: Fibers shorter than this (um) are re-drawn during jitter.
         seed: Seed of the random generator.
         z_tolerance: Allowed |z - target| of the final network.

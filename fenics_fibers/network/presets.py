@@ -1,6 +1,6 @@
 """Named generator presets.
 
-``paper`` is calibrated to the seed (Koren et al., Methods 2.2.1): see
+``paper`` is calibrated to the paper (Koren et al., Methods 2.2.1): see
 ``docs/network-preset.md`` for the table "seed vs preset" and the reasons.
 """
 
@@ -14,7 +14,7 @@ __all__ = ["PRESETS", "preset"]
 
 PRESETS: dict[str, dict[str, Any]] = {
     # 10^3 cells of 9.5 um: 95 um box; z = 3.7 gives ~11.5k nodes / ~14.9k elements
-    # (seed: ~12,000 / ~14,400); fiber lengths 1-14 um, mean 7.7 um (seed: 1-17, ~7).
+    # (paper: ~12,000 / ~14,400); fiber lengths 1-14 um, mean 7.7 um (paper: 1-17, ~7).
     "paper": {"cells": 10, "cell_size": 9.5, "jitter": 4.0, "min_fiber_length": 1.0,
               "elements_per_fiber": 2, "radius": 0.15},
     # the prototype network of the notes (8^3 cells of 5 um, jitter 3.5 um)

@@ -1,6 +1,6 @@
 """Network statistics: counts, connectivity and length histograms, orientation order.
 
-The nematic order parameter (seed Eq. 8) is ``S = <3 cos^2(theta) - 1> / 2`` over
+The nematic order parameter (paper Eq. 8) is ``S = <3 cos^2(theta) - 1> / 2`` over
 fibers, with ``theta`` the angle between a fiber's end-to-end vector and the stretch
 axis (y by default). S = 0 for isotropic fibers, 1 for fibers all along the axis,
 -1/2 for fibers all perpendicular to it.
@@ -48,7 +48,7 @@ def nematic_order(vectors: npt.NDArray[np.float64], axis: int = 1) -> float:
 
 
 def network_statistics(network: Network, bins: int = 16) -> dict[str, Any]:
-    """Summary statistics of a network (seed Fig. S2), JSON-friendly.
+    """Summary statistics of a network (paper Fig. S2), JSON-friendly.
 
     Args:
         network: The network.

@@ -10,7 +10,7 @@ and likewise for :math:`K`:
       + \underbrace{\tfrac12 GJ\, K_t^2}_{\text{torsion } U_t}
       + \underbrace{\tfrac12 EI\, |K_\perp|^2}_{\text{bending } U_b}
 
-(seed Eqs. 2-4 in their small-strain form). For a round section the bending and shear
+(paper Eqs. 2-4 in their small-strain form). For a round section the bending and shear
 parts do not depend on the orientation of the section axes, so no section frame is
 needed. Change the physics here: every model and scene uses this function.
 """

@@ -7,7 +7,7 @@ Linear elastic, isotropic fibers with a solid circular section of radius :math:`
     A = \pi r^2, \quad I = \frac{\pi r^4}{4}, \quad J = \frac{\pi r^4}{2}, \quad
     G = \frac{E}{2 (1 + \nu)}, \quad k_s = \frac{6 (1 + \nu)}{7 + 6 \nu}
 
-(:math:`k_s` is Cowper's shear coefficient of a solid circle). The seed gives
+(:math:`k_s` is Cowper's shear coefficient of a solid circle). The paper gives
 :math:`E = 10` MPa and no Poisson ratio; we take :math:`\nu = 0.3` (a parameter). Units:
 MPa = uN/um^2, um, so EA is in uN and EI in uN um^2.
 """
@@ -42,8 +42,8 @@ class Material:
     """Isotropic linear elastic fiber material.
 
     Args:
-        E: Young's modulus in MPa (seed: 10 MPa).
-        nu: Poisson ratio (the seed does not state it; 0.3 by default).
+        E: Young's modulus in MPa (paper: 10 MPa).
+        nu: Poisson ratio (the paper does not state it; 0.3 by default).
     """
 
     E: float = 10.0

@@ -1,4 +1,4 @@
-"""Matplotlib figures of a tensile run (the analogues of seed Fig. 3, 4, S3, S5)."""
+"""Matplotlib figures of a tensile run (the analogues of the paper's Fig. 3, 4, S3, S5)."""
 
 from __future__ import annotations
 

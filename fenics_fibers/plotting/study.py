@@ -1,4 +1,4 @@
-"""Figures of a parameter study (analogues of seed Fig. 3-6 and S2, S3, S5, S13).
+"""Figures of a parameter study (analogues of the paper's Fig. 3-6 and S2, S3, S5, S13).
 
 :func:`plot_study` reads the tidy tables of ``DIR/summary/`` (written by
 :mod:`fenics_fibers.analysis.study`), the networks ``DIR/networks/*.msh`` and the VTU
@@ -37,10 +37,10 @@ Choices:
   nodes of all seeds pooled), with the ``tangent`` probe method when there are several;
 * Fig. 4 is drawn for z = 3.7 (else the lowest z), Fig. S13 for z = 5.0 (else the
   highest z, if different);
-* Fig. 4D / S13 strains, per diameter (:func:`distribution_strains`): the seed's pair
+* Fig. 4D / S13 strains, per diameter (:func:`distribution_strains`): the paper's pair
   (35/45 % for z = 3.7, 25/35 % for z = 5.0) when both were recorded and they bracket
   the mean eps_cr; otherwise the recorded strains on either side of eps_cr nearest to
-  eps_cr -+ 5 %. If eps_cr is unknown the seed's pair is used (labelled lower/higher
+  eps_cr -+ 5 %. If eps_cr is unknown the paper's pair is used (labelled lower/higher
   strain, not before/after) or the diameter is left out. The rule is in the title;
 * pictures: the run z = 3.7, D = 0.3 um (else the first run), lowest seed, at the
   recorded strains nearest 0, 30 and 60 % (each drawn once), all in one frame (the
@@ -114,7 +114,7 @@ def _same(a: float, b: float) -> bool:
 
 
 def z_colour(z: float) -> str:
-    """Colour of a connectivity: the seed's green for 3.7 and blue for 5.0, others cycled.
+    """Colour of a connectivity: the paper's green for 3.7 and blue for 5.0, others cycled.
 
     Args:
         z: Mean connectivity (dimensionless).
@@ -474,7 +474,7 @@ def distribution_strains(available: Sequence[float], eps_cr: float | None,
                          ) -> tuple[float | None, float | None, str]:
     """Two recorded strains to compare distributions before and after eps_cr.
 
-    The seed's fixed pair when both were recorded and they bracket eps_cr (or eps_cr is
+    The paper's fixed pair when both were recorded and they bracket eps_cr (or eps_cr is
     unknown); otherwise the recorded strain below eps_cr nearest to ``eps_cr - offset``
     and the one above it nearest to ``eps_cr + offset``. With a known eps_cr the pair
     returned always satisfies ``lower < eps_cr < higher``.
@@ -482,7 +482,7 @@ def distribution_strains(available: Sequence[float], eps_cr: float | None,
     Args:
         available: Recorded strains with data (fractions).
         eps_cr: Mean critical strain (fraction), or None/NaN if unknown.
-        fixed: The seed's (before, after) strains (fractions), or None.
+        fixed: The paper's (before, after) strains (fractions), or None.
         offset: Distance from eps_cr aimed at (strain, fraction; 0.05 = 5 %).
 
     Returns:
@@ -495,7 +495,7 @@ def distribution_strains(available: Sequence[float], eps_cr: float | None,
     if fixed is not None:
         hit = [next((s for s in avail if _same(s, f)), None) for f in fixed]
         if hit[0] is not None and hit[1] is not None:
-            seed_rule = f"seed's strains {_pct(fixed[0])} / {_pct(fixed[1])}"
+            seed_rule = f"paper's strains {_pct(fixed[0])} / {_pct(fixed[1])}"
             if not known:
                 return hit[0], hit[1], seed_rule + " (ε_cr unknown)"
             if hit[0] < eps_cr - _TOL and hit[1] > eps_cr + _TOL:
@@ -513,7 +513,7 @@ def distribution_strains(available: Sequence[float], eps_cr: float | None,
     higher = min(above, key=lambda s: (abs(s - (eps_cr + offset)), s))
     rule = f"nearest to ε_cr ∓ {_pct(offset)}"
     if hit[0] is not None and hit[1] is not None:
-        rule += f" (seed's {_pct(fixed[0])} / {_pct(fixed[1])} do not bracket ε_cr)"
+        rule += f" (paper's {_pct(fixed[0])} / {_pct(fixed[1])} do not bracket ε_cr)"
     return lower, higher, rule
 
 

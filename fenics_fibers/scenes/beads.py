@@ -1,6 +1,6 @@
 r"""Virtual bead probes: a rigid sphere in the network, as in optical-tweezers microrheology.
 
-The seed measures local stiffness with 3.5 um beads held in optical traps (Methods 2.1.2)
+The paper measures local stiffness with 3.5 um beads held in optical traps (Methods 2.1.2)
 and simulates it with single-node displacements; this module puts both on one axis.
 
 **Geometry.** :func:`insert_beads` splits every fiber element that crosses a bead's
@@ -62,7 +62,7 @@ class BeadOptions:
 
     Args:
         count: Number of beads (0: none).
-        radius: Bead radius in um (seed: 3.5 um beads, radius 1.75 um).
+        radius: Bead radius in um (paper: 3.5 um beads, radius 1.75 um).
         centres: Explicit bead centres (um) instead of random ones.
         seed: Random seed of the bead positions.
         region: Beads are placed in the central cube of this fraction of the box edge.

@@ -121,7 +121,7 @@ def _stretch_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--probe-method", default="tangent",
                    help="comma-separated probe methods: tangent, force, displacement (default tangent)")
     p.add_argument("--probe-displacement", type=positive(), default=0.2,
-                   help="amplitude of the displacement probe in um (default 0.2, as the seed)")
+                   help="amplitude of the displacement probe in um (default 0.2, as the paper)")
     p.add_argument("--no-fields", action="store_true", help="do not write VTU fields")
     add_solver_options(p)
     p.add_argument("--out", required=True, help="output folder")

@@ -1,4 +1,4 @@
-r"""Local stiffness probes at single nodes of a stretched network (seed Fig. 2C, S6).
+r"""Local stiffness probes at single nodes of a stretched network (paper Fig. 2C, S6).
 
 At a stored (stretched, converged) state the top and side faces are held at their
 current positions and the bottom keeps its stretching supports. A probe node is pushed
@@ -11,7 +11,7 @@ along a direction :math:`e` and the local stiffness is measured three ways:
     a point force :math:`F e` (with :math:`F = k_{tangent}\, a_F`, amplitude
     :math:`a_F`), solved nonlinearly; :math:`k = F / u_e`.
 ``displacement``
-    the seed's method: the node is displaced by :math:`\delta` (0.2 um) along :math:`e`
+    the paper's method: the node is displaced by :math:`\delta` (0.2 um) along :math:`e`
     in sub-steps, the other components of the node free; :math:`k` is the slope of a
     least-squares line through the reaction force against :math:`\delta` (with the
     origin).
@@ -50,7 +50,7 @@ class ProbeOptions:
         nodes: Explicit probe nodes (network indices) instead of ``count``.
         directions: Probe directions among ``x``, ``y``, ``z``.
         methods: Among :data:`PROBE_METHODS`.
-        displacement: Amplitude of the displacement probe, um (seed: 0.2 um).
+        displacement: Amplitude of the displacement probe, um (paper: 0.2 um).
         substeps: Sub-steps of the displacement probe.
         force_amplitude: Displacement the force probe aims at, um (F = k_tangent * this).
     """

@@ -1,4 +1,4 @@
-"""The seed's parameter study: networks x fiber diameters x seeds, each a tensile test.
+"""The paper's parameter study: networks x fiber diameters x seeds, each a tensile test.
 
 A study file (TOML) gives the grid; every run is an independent ``stretch`` into
 ``DIR/runs/<name>/``. The runs still to do are spread over the MPI ranks: with more runs
@@ -10,7 +10,7 @@ checkpoint resumes on any number of ranks), so ``fenics-fibers study STUDY.toml 
 can simply be started again after a crash. When every run is done, rank 0 gathers the tidy tables of
 :mod:`fenics_fibers.analysis.study` into ``DIR/summary/``.
 
-Example (the seed's grid, see ``benchmarks/study_paper.toml``)::
+Example (the paper's grid, see ``benchmarks/study_paper.toml``)::
 
     [study]
     preset = "paper"

@@ -1,4 +1,4 @@
-r"""The uniaxial tensile test of the seed (Methods 2.2.3, Fig. 3) with local probes.
+r"""The uniaxial tensile test of the paper (Methods 2.2.3, Fig. 3) with local probes.
 
 Boundary conditions (box :math:`[0, L]^3`, stretch axis y):
 
@@ -10,7 +10,7 @@ Boundary conditions (box :math:`[0, L]^3`, stretch axis y):
   node farthest from A in x (pin B). Lateral contraction stays free.
 
 These are the default ``grips = "sliding"``: the faces slide freely in their planes. Two
-other grips hold the faces laterally, as glued plates would (the seed says only that "the
+other grips hold the faces laterally, as glued plates would (the paper says only that "the
 nodes at the bottom of the network were fixed, whereas the nodes at the top were pulled
 upwards"): ``"fixed-base"`` holds all three translations of the bottom face (the top face
 moves along y only), ``"clamped"`` also holds the top face's x and z translations. Nodal
@@ -112,7 +112,7 @@ class TensileOptions:
     """Options of the tensile test.
 
     Args:
-        axis: Loading axis ``x``, ``y`` (default, the seed's) or ``z``: the base face
+        axis: Loading axis ``x``, ``y`` (default, the paper's) or ``z``: the base face
             (``x0``, ``bottom``, ``z0``) is held along the axis, the opposite face
             (``x1``, ``top``, ``z1``) is displaced.
         grips: How the two loaded faces are held across the axis: ``sliding`` (free in
@@ -120,9 +120,9 @@ class TensileOptions:
             zero) or ``clamped`` (both faces held across the axis).
         held_rotations: Faces whose nodal rotations are held at zero: ``none`` (the
             default), ``base`` or ``both`` (base and loaded face).
-        max_strain: Largest nominal strain (seed: 0.63, 60 um on 95 um); negative for a
+        max_strain: Largest nominal strain (paper: 0.63, 60 um on 95 um); negative for a
             compression test.
-        record_every: Strain between records (seed: 0.025).
+        record_every: Strain between records (paper: 0.025).
         strains: Explicit recorded strains (increasing), instead of the two above.
         model: ``reissner``, ``linear`` or ``truss``.
         element: Discretisation label (``P1P1``, ``P2P1``, ``P2P1-q3``...).
