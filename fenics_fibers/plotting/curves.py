@@ -25,6 +25,17 @@ def save_figure(fig, path: str | os.PathLike) -> Path:  # noqa: ANN001
     return path
 
 
+def _readable_log_ticks(axis) -> None:  # noqa: ANN001
+    """Label a log axis at 1, 2 and 5 times the powers of ten in plain numbers, minor ticks
+    unlabelled (matplotlib's default labels every minor tick on a short log axis, and the
+    labels run into each other)."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    axis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0)))
+    axis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    axis.set_minor_formatter(NullFormatter())
+
+
 def _col(rows: list[dict], key: str) -> np.ndarray:
     return np.array([float(r[key]) if r.get(key) not in (None, "") else np.nan for r in rows])
 
@@ -54,17 +65,19 @@ def plot_stretch(folder: str | os.PathLike) -> list[Path]:
     eps = _col(rows, "strain")
     out = []
 
-    fig, ax = plt.subplots(1, 3, figsize=(13, 3.8))
+    fig, ax = plt.subplots(1, 3, figsize=(13, 3.8), layout="constrained")
     ax[0].plot(eps, _col(rows, "stress_MPa") * 1e6, "o-")
     ax[0].set(xlabel="strain", ylabel="nominal stress (Pa)", title="stress")
     ax[1].semilogy(eps, _col(rows, "modulus_MPa") * 1e6, "o-", label="tangent")
-    ax[1].semilogy(eps, np.abs(_col(rows, "modulus_fd_MPa")) * 1e6, "x--", label="finite differences")
+    ax[1].semilogy(eps, np.abs(_col(rows, "modulus_fd_MPa")) * 1e6, "x--", label="finite differences (absolute value)")
     ax[1].set(xlabel="strain", ylabel="differential modulus K (Pa)", title="K = d(stress)/d(strain)")
     ax[1].legend()
     s = _col(rows, "stress_MPa") * 1e6
     ok = s > 0
     ax[2].loglog(s[ok], _col(rows, "modulus_MPa")[ok] * 1e6, "o-")
     ax[2].set(xlabel="stress (Pa)", ylabel="K (Pa)", title="K against stress")
+    for axis in (ax[1].yaxis, ax[2].xaxis, ax[2].yaxis):
+        _readable_log_ticks(axis)
     out.append(save_figure(fig, folder / "stress.png"))
 
     fig, ax = plt.subplots(1, 2, figsize=(10, 3.8))
@@ -76,7 +89,8 @@ def plot_stretch(folder: str | os.PathLike) -> list[Path]:
     ax[0].legend()
     ratio = _col(rows, "Us_over_Ub")
     ax[1].semilogy(eps, ratio, "o-")
-    ax[1].axhline(1.0, color="r")
+    ax[1].axhline(1.0, color="r", label="Us = Ub")
+    ax[1].legend()
     ax[1].set(xlabel="strain", ylabel="Us / Ub", title="bending to stretching")
     out.append(save_figure(fig, folder / "energies.png"))
 
@@ -89,7 +103,7 @@ def plot_stretch(folder: str | os.PathLike) -> list[Path]:
     if spath.exists():
         summ = read_csv(spath)
         methods = sorted({r["method"] for r in summ})
-        fig, ax = plt.subplots(1, 3, figsize=(13, 3.8))
+        fig, ax = plt.subplots(1, 3, figsize=(13, 3.8), layout="constrained")
         for m in methods:
             for i, q in enumerate(("fold_change_y", "fold_change_x", "anisotropy_yx")):
                 sel = [r for r in summ if r["method"] == m and r["quantity"] == q]
@@ -98,9 +112,12 @@ def plot_stretch(folder: str | os.PathLike) -> list[Path]:
                 x = _col(sel, "strain")
                 ax[i].errorbar(x, _col(sel, "mean"), yerr=np.nan_to_num(_col(sel, "se")), marker="o", capsize=3,
                                label=m)
-        for a, t in zip(ax, ("fold change, y (stretch)", "fold change, x", "Y/X anisotropy")):
-            a.set(xlabel="strain", title=t)
+        n = max((int(float(r["n"])) for r in summ if r.get("n")), default=0)
+        for a, t, y in zip(ax, ("fold change, y (stretch)", "fold change, x", "Y/X anisotropy"),
+                           ("k_y / k_y(0)", "k_x / k_x(0)", "k_y / k_x")):
+            a.set(xlabel="strain", ylabel=f"{y}, mean +- s.e. (n = {n} nodes)", title=t)
             a.set_yscale("log")
-            a.legend()
+            _readable_log_ticks(a.yaxis)
+            a.legend(title="probe method")
         out.append(save_figure(fig, folder / "probes.png"))
     return out
