@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
-# Create the virtual environment (.venv) if it is missing and install fenics-fibers[test].
+# Create the virtual environment (.venv) if it is missing and install fenics-fibers[wheel,render,test].
 #
 # - finds Python >= 3.12 by running each candidate (python3.13, python3.12, python3 and
 #   pyenv's versions folder: pyenv shims exist but fail for versions not selected);
 # - installs the Debian/Ubuntu system libraries when they are missing (as root), or
 #   prints the exact apt command and stops (as another user);
-# - pip install -e .[test]; re-runs only when pyproject.toml changed.
+# - pip install -e .[wheel,render,test]; re-runs only when pyproject.toml changed.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 VENV=${VENV:-.venv}
@@ -69,6 +69,6 @@ fi
 
 [ -x "$VENV/bin/python" ] || "$PY" -m venv "$VENV"
 "$VENV/bin/python" -m pip install -q --upgrade pip >/dev/null 2>&1 || true
-"$VENV/bin/python" -m pip install -q -e ".[test]"
+"$VENV/bin/python" -m pip install -q -e ".[wheel,render,test]"
 sha256sum pyproject.toml | cut -d' ' -f1 > "$STAMP"
 echo "Environment ready: $VENV"

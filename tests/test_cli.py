@@ -104,3 +104,14 @@ def test_stretch_cli_compresses_along_another_axis(tmp_path):
 def test_stretch_cli_rejects_zero_strain(tmp_path):
     res = run_cli("stretch", str(tmp_path / "n.msh"), "--max-strain", "0", "--out", str(tmp_path / "o"))
     assert res.returncode == 2 and "--max-strain" in res.stderr and "Traceback" not in res.stderr
+
+
+def test_pictures_without_pyvista_say_how_to_install_it(tmp_path, monkeypatch, capsys):
+    """pyvista is the optional ``render`` extra: without it a picture is one error line."""
+    from fenics_fibers.cli import main
+
+    monkeypatch.setitem(sys.modules, "pyvista", None)  # import pyvista raises ImportError
+    code = main(["network", "--preset", "tiny", "--picture", str(tmp_path / "p.png"), "-o", str(tmp_path / "n.msh")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "fenics-fibers[render]" in err[0], err
+    assert not (tmp_path / "p.png").exists()

@@ -21,7 +21,11 @@ __all__ = ["render_network"]
 
 def _pyvista():
     os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
-    import pyvista as pv
+    try:
+        import pyvista as pv
+    except ImportError:
+        raise InputError("network pictures need pyvista: pip install 'fenics-fibers[render]' (or pyvista)",
+                         field="picture") from None
 
     pv.OFF_SCREEN = True
     return pv
