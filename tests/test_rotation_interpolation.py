@@ -24,7 +24,9 @@ from fenics_fibers.network import LatticeParameters, generate_network
 from fenics_fibers.physics.beam import BeamSystem, Discretisation
 from fenics_fibers.physics.rotations import np_quat_exp, np_quat_matrix, np_quat_mul
 
+import dolfinx.fem  # noqa: E402
 import dolfinx.fem.petsc as fp  # noqa: E402
+import dolfinx.la  # noqa: E402
 
 _PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "verify.py"
 _spec = importlib.util.spec_from_file_location("fenics_fibers_verify_rot", _PATH)
@@ -209,8 +211,8 @@ def test_relative_energy_on_two_ranks_matches_one():
         s.set_rotation_state((None, None, base[s.nm.vertex_node]))
         u, th = _state(n, spread=1.0)
         _set(s, u, th)
-        b = fp.assemble_vector(s.residual_form)
-        b.scatter_reverse(__import__("dolfinx").la.InsertMode.add)
+        b = dolfinx.fem.assemble_vector(s.residual_form)
+        b.scatter_reverse(dolfinx.la.InsertMode.add)
         nown = s.num_owned_dofs
         norm2 = comm.allreduce(float(b.array[:nown] @ b.array[:nown]), op=MPI.SUM)
         vals.append((s.total_energy(), math.sqrt(norm2)))

@@ -455,7 +455,7 @@ def test_grips_are_physics_for_a_resume_and_checked(tmp_path):
 
     t = TensileTest(net, TensileOptions(**base), comm=MPI.COMM_SELF)
     old = t.options.as_dict()
-    del old["grips"], old["held_rotations"], old["descent"]
+    del old["grips"], old["held_rotations"], old["descent"], old["rotation_interpolation"]
     data = json.dumps({"options": old, "nodes": net.num_nodes, "elements": net.num_elements,
                        "coords": hashlib.sha256(net.nodes.tobytes()).hexdigest()}, sort_keys=True)
     assert t._fingerprint() == hashlib.sha256(data.encode()).hexdigest()[:16]
