@@ -487,3 +487,27 @@ def test_boundary_sensitivity_table(tmp_path, capsys):
     meta.write_text(json.dumps(m))
     assert bs.main([str(tmp_path / "sliding"), "--out", str(out)]) == 2
     assert "not complete" in capsys.readouterr().err
+
+
+def test_fields_read_back_with_meshio_as_reference_points_plus_displacement(tmp_path):
+    """stretch.pvd lists one VTU per record; each holds the reference coordinates, the
+    nodal displacement of global.csv's state, the rotation and the four element energies,
+    so ParaView's Warp By Vector (displacement, scale 1) shows the deformed network once."""
+    import meshio
+
+    from fenics_fibers.io.results import read_pvd
+
+    net = small_network(cells=3)
+    test = TensileTest(net, TensileOptions(strains=[0.05, 0.1], probes=ProbeOptions(count=0)), comm=MPI.COMM_SELF)
+    rows = test.run(tmp_path / "out")
+    entries = read_pvd(tmp_path / "out" / "stretch.pvd")
+    assert [t for t, _ in entries] == pytest.approx([r["strain"] for r in rows])
+    mesh = meshio.read(entries[-1][1])
+    assert np.array_equal(mesh.points, net.nodes)
+    u = test.system.nodal_values()[:, :3]
+    assert np.allclose(mesh.point_data["displacement"], u, rtol=0, atol=1e-12)
+    assert np.abs(u[:, test.axis]).max() > 0.05 * net.size[test.axis]  # a real deformation was written
+    assert mesh.point_data["rotation"].shape == (net.num_nodes, 3)
+    energies = test.system.element_energies()
+    for part in ("stretch", "bending", "torsion", "shear"):
+        assert np.allclose(mesh.cell_data[f"energy_{part}"][0], energies[part], rtol=1e-12, atol=1e-300)

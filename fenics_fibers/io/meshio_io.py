@@ -202,16 +202,20 @@ def export_network(
     point_data: dict[str, npt.ArrayLike] | None = None,
     cell_data: dict[str, npt.ArrayLike] | None = None,
     displacement: npt.ArrayLike | None = None,
+    deformed_points: bool = False,
 ) -> Path:
-    """Write a network (optionally deformed, with fields) as VTU or XDMF, atomically.
+    """Write a network (optionally with its displacement and fields) as VTU or XDMF, atomically.
 
     Args:
         network: The network.
         path: Output file; the format follows the extension (``.vtu``, ``.xdmf``, ...).
         point_data: Extra nodal fields, each (N,) or (N, k).
         cell_data: Extra element fields, each (M,) or (M, k).
-        displacement: Nodal displacement (N, 3) in um, added to the coordinates and
-            written as the field ``displacement``.
+        displacement: Nodal displacement (N, 3) in um, written as the field
+            ``displacement`` on the reference coordinates (ParaView: Warp By Vector with
+            it, scale 1, shows the deformed network).
+        deformed_points: Write the deformed coordinates (reference + displacement) as the
+            points instead (then do not warp again).
 
     Returns:
         The path written.
@@ -223,7 +227,8 @@ def export_network(
     pdata = {"node_kind": network.node_kind.astype(np.int32)}
     if displacement is not None:
         d = np.asarray(displacement, dtype=np.float64).reshape(-1, 3)
-        pts = pts + d
+        if deformed_points:
+            pts = pts + d
         pdata["displacement"] = d
     for k, v in (point_data or {}).items():
         pdata[k] = np.asarray(v)

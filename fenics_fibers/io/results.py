@@ -207,7 +207,8 @@ class ResultFolder:
     def write_fields(self, stem: str, index: int, time_value: float, network: Any, displacement: npt.ArrayLike,
                      point_data: dict[str, npt.ArrayLike], cell_data: dict[str, npt.ArrayLike],
                      history: list[tuple[float, str]]) -> list[tuple[float, str]]:
-        """Write the deformed network of one record as VTU and refresh the PVD index.
+        """Write one record as VTU (reference coordinates, ``displacement`` and the fields)
+        and refresh the PVD index.
 
         Args:
             stem: Base name (``fields/<stem>_<index>.vtu``, ``<stem>.pvd``).

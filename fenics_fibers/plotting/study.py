@@ -954,8 +954,9 @@ def _renders(ctx: _Ctx) -> None:
             problem = "not the four per-element energies of the network's size"
         elif len(cells) != 1 or not np.array_equal(cells[0], net.elements):
             problem = "its elements differ from the network file's"
-        elif not np.allclose(mesh.points, net.nodes + disp, atol=1e-6 * size):
-            problem = "its points are not the network nodes plus the displacement"
+        elif not (np.allclose(mesh.points, net.nodes, atol=1e-6 * size)  # reference points (current files)
+                  or np.allclose(mesh.points, net.nodes + disp, atol=1e-6 * size)):  # deformed (older runs)
+            problem = "its points are neither the network nodes nor the nodes plus the displacement"
         if problem:
             ctx.note(tag, f"{vtu.name}: {problem}; not drawn")
             continue
