@@ -506,6 +506,10 @@ def test_fields_read_back_with_meshio_as_reference_points_plus_displacement(tmp_
     assert np.array_equal(mesh.points, net.nodes)
     u = test.system.nodal_values()[:, :3]
     assert np.allclose(mesh.point_data["displacement"], u, rtol=0, atol=1e-12)
+    assert np.allclose(mesh.point_data["deformed_position"], net.nodes + u, rtol=0, atol=1e-12)
+    from fenics_fibers.analysis.seed_energies import read_record
+
+    assert np.allclose(read_record(entries[-1][1])["reference"], net.nodes, rtol=0, atol=1e-12)
     assert np.abs(u[:, test.axis]).max() > 0.05 * net.size[test.axis]  # a real deformation was written
     assert mesh.point_data["rotation"].shape == (net.num_nodes, 3)
     energies = test.system.element_energies()

@@ -95,8 +95,9 @@ def read_record(path: str | os.PathLike) -> dict:
     """The arrays of one record's VTU file that the estimators and the comparison need.
 
     Args:
-        path: A ``fields/*.vtu`` file of a run (deformed points, point data ``displacement``
-            and ``rotation``, cell data ``radius`` and ``energy_*``).
+        path: A ``fields/*.vtu`` file of a run (point data ``displacement`` and ``rotation``,
+            cell data ``radius`` and ``energy_*``; reference points with
+            ``deformed_position``, or deformed points in files written before that).
 
     Returns:
         ``{"reference", "displacement", "rotation", "elements", "radius"}`` (um, rad) and
@@ -117,7 +118,8 @@ def read_record(path: str | os.PathLike) -> dict:
         raise InputError(f"not a fenics-fibers record (missing {missing or 'a single line cell block'})",
                          file=path)
     u = np.asarray(m.point_data["displacement"])
-    return {"reference": m.points - u, "displacement": u, "rotation": np.asarray(m.point_data["rotation"]),
+    reference = m.points if "deformed_position" in m.point_data else m.points - u
+    return {"reference": reference, "displacement": u, "rotation": np.asarray(m.point_data["rotation"]),
             "elements": m.cells[0].data, "radius": np.asarray(m.cell_data["radius"][0]),
             "exact": {k: float(np.sum(m.cell_data[f"energy_{k}"][0]))
                       for k in ("stretch", "bending", "torsion", "shear")}}

@@ -213,7 +213,7 @@ def export_network(
         cell_data: Extra element fields, each (M,) or (M, k).
         displacement: Nodal displacement (N, 3) in um, written as the field
             ``displacement`` on the reference coordinates (ParaView: Warp By Vector with
-            it, scale 1, shows the deformed network).
+            it, scale 1, shows the deformed network), with ``deformed_position`` (um).
         deformed_points: Write the deformed coordinates (reference + displacement) as the
             points instead (then do not warp again).
 
@@ -229,6 +229,8 @@ def export_network(
         d = np.asarray(displacement, dtype=np.float64).reshape(-1, 3)
         if deformed_points:
             pts = pts + d
+        else:  # also marks the file: its points are the reference coordinates
+            pdata["deformed_position"] = pts + d
         pdata["displacement"] = d
     for k, v in (point_data or {}).items():
         pdata[k] = np.asarray(v)
