@@ -86,10 +86,16 @@ def render_network(
     plotter = pv.Plotter(off_screen=True, window_size=list(window_size))
     plotter.set_background("white")
     plotter.add_mesh(tubes, scalars=name, cmap=cmap, show_scalar_bar=True,
-                     scalar_bar_args={"title": title or name, "color": "black"})
+                     # vertical bar right of the box; the title's line break lifts it clear of
+                     # the top label
+                     scalar_bar_args={"title": f"{title or name}\n", "color": "black", "vertical": True,
+                                      "position_x": 0.88, "position_y": 0.2, "height": 0.6, "width": 0.04,
+                                      "title_font_size": 16, "label_font_size": 14, "n_labels": 5})
+    plotter.add_axes(color="black", xlabel="x", ylabel="y", zlabel="z")  # axis triad
     plotter.add_mesh(pv.Box(bounds=np.array(network.box).T.ravel()), style="wireframe", color="grey")
     centre = network.box.mean(axis=0)
     plotter.camera_position = [tuple(centre + size * np.array([1.5, 0.7, 2.4])), tuple(centre), (0, 1, 0)]
+    plotter.camera.zoom(0.9)  # room for the colour bar
     path = Path(path)
     with atomic_path(path, suffix=".png") as tmp:
         plotter.screenshot(str(tmp))
