@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import re
 import subprocess
 import sys
@@ -139,3 +140,22 @@ def test_cantilever_scene_linear_matches_timoshenko(tmp_path):
     ks = 6 * (1 + nu) / (7 + 6 * nu)
     exact_discrete = P * L**3 / (3 * E * I) + P * L / (ks * G * A) - P * L**3 / (12 * E * I * N**2)
     assert w == pytest.approx(exact_discrete, rel=1e-9)
+
+
+def test_solve_echoes_its_input_in_meta_json(tmp_path):
+    """meta.json of `solve` holds the scene file's text and the material, supports, loads
+    (expressions as written) and solver options it ran with."""
+    write_msh(straight_beam(10.0, 20, 0.1), tmp_path / "beam.msh")
+    text = readme_scene()
+    (tmp_path / "rollup.toml").write_text(text)
+    res = subprocess.run([sys.executable, "-m", "fenics_fibers.cli", "solve", "rollup.toml", "--out", "out"],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    meta = json.loads((tmp_path / "out" / "meta.json").read_text())
+    assert meta["scene_text"] == text
+    assert meta["material"] == {"E_MPa": 10.0, "nu": 0.3}
+    assert meta["loads"][0]["moment"][2] == "2*pi*10*(pi*0.1**4/4)/10 * t"
+    assert meta["supports"] == [
+        {"group": "root", "components": ["ux", "uy", "uz", "rx", "ry", "rz"], "value": "0.0"},
+        {"group": "all", "components": ["uz", "rx", "ry"], "value": "0.0"}]
+    assert meta["solver"]["rtol"] == 1e-10 and meta["rotation_interpolation"] == "vector"

@@ -383,8 +383,20 @@ def run_scene(scene: Scene, out_dir: str | os.PathLike, comm: Any = None) -> lis
 
             write_xdmf_fields(system, out.path / "fields", f"scene_{index:04d}", t)
 
+    def _text(v: object) -> object:  # an expression's source, or the number
+        return getattr(v, "text", v)
+
     meta = {"scene": scene.source, "mesh": str(scene.mesh), "model": scene.model, "element": scene.element,
-            "steps": scene.steps, "versions": package_versions(), "ranks": comm.size}
+            "rotation_update": scene.rotation_update, "rotation_interpolation": scene.rotation_interpolation,
+            "material": {"E_MPa": scene.E, "nu": scene.nu}, "radius_um": scene.radius,
+            "supports": [{"group": sp.group, "components": list(sp.components), "value": sp.text}
+                         for sp in scene.supports],
+            "loads": [{"group": ld.group, "force": [_text(c) for c in ld.force],
+                       "moment": [_text(c) for c in ld.moment]} for ld in scene.loads],
+            "solver": dict(scene.solver), "steps": scene.steps,
+            # the input itself, as Abaqus echoes its input file
+            "scene_text": Path(scene.source).read_text() if scene.source and Path(scene.source).is_file() else None,
+            "versions": package_versions(), "ranks": comm.size}
     out.write_json("meta.json", {**meta, "status": "running"})
     from fenics_fibers.solver.state import restore, snapshot
 
