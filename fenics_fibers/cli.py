@@ -118,7 +118,8 @@ def _network_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=positive(int, allow_zero=True), default=0, help="random seed (>= 0, default 0)")
     p.add_argument("--picture", metavar="PNG", help="also render a picture of the network")
     p.add_argument("--export", metavar="FILE", help="also write VTU/XDMF for ParaView")
-    p.add_argument("-o", "--output", required=True, metavar="FILE.msh", help="output network file")
+    p.add_argument("-o", "--out", "--output", dest="output", required=True, metavar="FILE.msh",
+                   help="output network file")
     p.set_defaults(func=_network)
 
 
@@ -135,7 +136,7 @@ def _network(args: argparse.Namespace) -> int:
             params[key] = value
     out = Path(args.output)
     if out.suffix.lower() != ".msh":
-        raise InputError("the network file must end in .msh", file=out, field="--output")
+        raise InputError("the network file must end in .msh", file=out, field="--out")
     net = generate_network(LatticeParameters(z=args.z, seed=args.seed, **params))
     stats = network_statistics(net)
     if _rank() == 0:
@@ -179,7 +180,7 @@ def _info(args: argparse.Namespace) -> int:
 def _render_command(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("render", help="draw a network to a PNG (pyvista, off-screen)")
     p.add_argument("file", help="network file")
-    p.add_argument("-o", "--output", required=True, metavar="PNG")
+    p.add_argument("-o", "--out", "--output", dest="output", required=True, metavar="PNG", help="output picture")
     p.add_argument("--field", default="radius", choices=["radius", "fiber_id", "length"],
                    help="colour by this per-element field (default radius)")
     add_radius_options(p)

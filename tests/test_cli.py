@@ -55,7 +55,7 @@ def test_paper_preset_hits_z_and_is_reproducible(tmp_path, capsys):
     (["network", "--preset", "tiny", "--cell-size", "-2", "-o", "{tmp}/n.msh"], "cell_size = -2.0"),
     (["network", "--preset", "tiny", "--jitter", "-1", "-o", "{tmp}/n.msh"], "jitter = -1.0"),
     (["network", "--preset", "nonsense", "-o", "{tmp}/n.msh"], "preset = 'nonsense'"),
-    (["network", "--preset", "tiny", "-o", "{tmp}/n.txt"], "--output"),
+    (["network", "--preset", "tiny", "-o", "{tmp}/n.txt"], "--out"),
     (["network", "--preset", "tiny", "-o", "{tmp}/no/such/folder/n.msh"], "does not exist"),
     (["info", "{tmp}/missing.msh"], "no such file"),
     (["info", "{tmp}/junk.msh"], "not a gmsh .msh file"),
@@ -115,3 +115,13 @@ def test_pictures_without_pyvista_say_how_to_install_it(tmp_path, monkeypatch, c
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "fenics-fibers[render]" in err[0], err
     assert not (tmp_path / "p.png").exists()
+
+
+@pytest.mark.parametrize("command", ["network", "render", "stretch", "solve", "study", "microrheology"])
+def test_every_command_spells_its_output_option_the_same(command, capsys):
+    """-o/--out on every command that writes something."""
+    from fenics_fibers.cli import main
+
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    assert "-o, --out" in capsys.readouterr().out

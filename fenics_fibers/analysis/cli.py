@@ -66,7 +66,7 @@ def _microrheology_command(sub: argparse._SubParsersAction) -> None:
                    "(default 1; 0 = offset only)")
     p.add_argument("--min-samples-per-period", default="4", metavar="N",
                    help="refuse traces sampled more coarsely (default 4)")
-    p.add_argument("--out", required=True, metavar="DIR", help="output folder (created if needed)")
+    p.add_argument("-o", "--out", required=True, metavar="DIR", help="output folder (created if needed)")
     p.add_argument("--no-plot", action="store_true", help="do not write microrheology.png")
     add_force_option(p)
     p.set_defaults(func=_microrheology)

@@ -124,7 +124,7 @@ def _stretch_command(sub: argparse._SubParsersAction) -> None:
                    help="amplitude of the displacement probe in um (default 0.2, as the paper)")
     p.add_argument("--no-fields", action="store_true", help="do not write VTU fields")
     add_solver_options(p)
-    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("-o", "--out", required=True, help="output folder")
     p.add_argument("--resume", action="store_true", help="continue a killed run from its checkpoint")
     add_force_option(p)
     p.add_argument("--checkpoint-every", type=positive(float, allow_zero=True), default=600.0, metavar="SECONDS",
@@ -180,7 +180,7 @@ def _solve_command(sub: argparse._SubParsersAction) -> None:
                        description="Solve the static problem of a TOML scene file through its load steps; "
                        "writes nodes.csv, reactions.csv, energies.csv, fields and a step log.")
     p.add_argument("scene", help="scene file (.toml)")
-    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("-o", "--out", required=True, help="output folder")
     add_force_option(p)
     p.set_defaults(func=_solve)
 
@@ -205,7 +205,7 @@ def _study_command(sub: argparse._SubParsersAction) -> None:
                        "per run); completed runs are skipped and interrupted ones resume. Then write summary "
                        "tables and figures.")
     p.add_argument("study", help="study file (.toml)")
-    p.add_argument("--out", required=True, help="output folder")
+    p.add_argument("-o", "--out", required=True, help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     add_force_option(p)
     p.add_argument("--no-figures", action="store_true", help="tables only")
