@@ -95,20 +95,22 @@ def _meshio_read(path: Path):  # noqa: ANN202
     import meshio
 
     text = io.StringIO()
+    failure = None
     try:
         with contextlib.redirect_stdout(text), contextlib.redirect_stderr(text):
             mesh = meshio.read(path)
     except (Exception, SystemExit) as exc:  # meshio raises many types, and SystemExit
-        said = " ".join(line.strip() for line in text.getvalue().splitlines() if line.strip())
-        if isinstance(exc, SystemExit):
+        failure = exc
+    said = " ".join(line.strip() for line in text.getvalue().splitlines() if line.strip())
+    if failure is not None:
+        if isinstance(failure, SystemExit):
             what = "no meshio reader accepts it"
         else:
-            what = f"{type(exc).__name__}: {exc}"
+            what = f"{type(failure).__name__}: {failure}"
         detail = f"{what}; meshio said: {said}" if said else what
         if len(detail) > 300:
             detail = detail[:297] + "..."
         raise MeshFileError(f"cannot read it ({detail})", file=path) from None
-    said = " ".join(line.strip() for line in text.getvalue().splitlines() if line.strip())
     if said:
         warnings.warn(f"{path}: meshio: {said[:300]}", stacklevel=3)
     return mesh
@@ -202,7 +204,6 @@ def export_network(
     point_data: dict[str, npt.ArrayLike] | None = None,
     cell_data: dict[str, npt.ArrayLike] | None = None,
     displacement: npt.ArrayLike | None = None,
-    deformed_points: bool = False,
 ) -> Path:
     """Write a network (optionally with its displacement and fields) as VTU or XDMF, atomically.
 
@@ -214,8 +215,6 @@ def export_network(
         displacement: Nodal displacement (N, 3) in um, written as the field
             ``displacement`` on the reference coordinates (ParaView: Warp By Vector with
             it, scale 1, shows the deformed network), with ``deformed_position`` (um).
-        deformed_points: Write the deformed coordinates (reference + displacement) as the
-            points instead (then do not warp again).
 
     Returns:
         The path written.
@@ -227,10 +226,7 @@ def export_network(
     pdata = {"node_kind": network.node_kind.astype(np.int32)}
     if displacement is not None:
         d = np.asarray(displacement, dtype=np.float64).reshape(-1, 3)
-        if deformed_points:
-            pts = pts + d
-        else:  # also marks the file: its points are the reference coordinates
-            pdata["deformed_position"] = pts + d
+        pdata["deformed_position"] = pts + d  # also marks the file: its points are the reference ones
         pdata["displacement"] = d
     for k, v in (point_data or {}).items():
         pdata[k] = np.asarray(v)

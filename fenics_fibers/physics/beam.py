@@ -52,7 +52,8 @@ import dolfinx.fem.petsc  # noqa: E402,F401
 import dolfinx.la  # noqa: E402
 import ufl  # noqa: E402
 
-__all__ = ["Discretisation", "BeamSystem", "ROTATION_UPDATES", "ROTATION_INTERPOLATIONS"]
+__all__ = ["Discretisation", "BeamSystem", "ROTATION_UPDATES", "ROTATION_INTERPOLATIONS",
+           "check_rotation_interpolation"]
 
 #: How rotations are carried between load steps: ``total`` (rotation vector from the
 #: reference; singular at 2 pi), ``incremental`` (rebase before every load step) or
@@ -71,6 +72,23 @@ ROTATION_INTERPOLATIONS = ("relative", "vector")
 #: |T(theta) - I| ~ theta^2/6 times the moments (the discrete rotation interpolation
 #: changes), which the next step's Newton iterations remove; 1 rad keeps it small.
 AUTO_REBASE_ANGLE = 1.0
+
+
+def check_rotation_interpolation(value: str | None, disc: Discretisation) -> str:
+    """The rotation interpolation to use (None: ``vector``), checked against the element.
+
+    Raises:
+        InputError: Not one of :data:`ROTATION_INTERPOLATIONS`, or ``relative`` with
+            quadratic rotations.
+    """
+    value = "vector" if value is None else value
+    if value not in ROTATION_INTERPOLATIONS:
+        raise InputError(f"choose from {', '.join(ROTATION_INTERPOLATIONS)}", field="rotation_interpolation",
+                         value=value)
+    if value == "relative" and disc.rotation_degree != 1:
+        raise InputError("the relative interpolation needs linear rotations (P1P1, P2P1); use vector",
+                         field="rotation_interpolation", value=value)
+    return value
 
 
 @dataclass(frozen=True)
@@ -160,14 +178,7 @@ class BeamSystem:
         strain_fn, self.has_rotations, self.nonlinear = MODELS[model]
         self.rotation_update = rotation_update if model == "reissner" else "total"
         self.disc = discretisation or Discretisation()
-        if rotation_interpolation is None:
-            rotation_interpolation = "vector"
-        if rotation_interpolation not in ROTATION_INTERPOLATIONS:
-            raise InputError(f"choose from {', '.join(ROTATION_INTERPOLATIONS)}", field="rotation_interpolation",
-                             value=rotation_interpolation)
-        if rotation_interpolation == "relative" and self.disc.rotation_degree != 1:
-            raise InputError("the relative interpolation needs linear (P1) rotations; use vector",
-                             field="rotation_interpolation", value=rotation_interpolation)
+        rotation_interpolation = check_rotation_interpolation(rotation_interpolation, self.disc)
         self.rotation_interpolation = rotation_interpolation if model == "reissner" else "vector"
         mesh = self.mesh
         cell = mesh.basix_cell()

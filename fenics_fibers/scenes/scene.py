@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from fenics_fibers.budget import check_count, check_network_size
-from fenics_fibers.errors import FibersError, SceneError
+from fenics_fibers.errors import FibersError, InputError, SceneError
 from fenics_fibers.network.model import Network
 from fenics_fibers.problem import COMPONENTS, Constraint, NodalLoad
 from fenics_fibers.scenes.expressions import check_expressions, compile_expression, visited_loads
@@ -192,7 +192,7 @@ def parse_scene(data: dict[str, Any], source: str | os.PathLike | None = None) -
                          ck.positive(sec["E"], f"{where}.E") if "E" in sec else None))
     model = ck.table(data.get("model", {}), "model", {"name": str, "element": str, "rotation_update": str,
                                                       "rotation_interpolation": str})
-    from fenics_fibers.physics.beam import ROTATION_INTERPOLATIONS, ROTATION_UPDATES, Discretisation
+    from fenics_fibers.physics.beam import ROTATION_UPDATES, Discretisation, check_rotation_interpolation
     from fenics_fibers.physics.models import MODELS
 
     name = model.get("name", "reissner")
@@ -208,12 +208,10 @@ def parse_scene(data: dict[str, Any], source: str | os.PathLike | None = None) -
     if rot not in ROTATION_UPDATES:
         raise SceneError(f"use {', '.join(ROTATION_UPDATES)}", file=file, field="model.rotation_update", value=rot)
     interp = model.get("rotation_interpolation")
-    if interp is not None and interp not in ROTATION_INTERPOLATIONS:
-        raise SceneError(f"use {', '.join(ROTATION_INTERPOLATIONS)}", file=file,
-                         field="model.rotation_interpolation", value=interp)
-    if interp == "relative" and Discretisation.parse(element).rotation_degree != 1:
-        raise SceneError("the relative interpolation needs linear rotations (P1P1, P2P1); use vector", file=file,
-                         field="model.rotation_interpolation", value=interp)
+    try:
+        check_rotation_interpolation(interp, Discretisation.parse(element))
+    except InputError as exc:
+        raise SceneError(exc.message, file=file, field="model.rotation_interpolation", value=interp) from None
     supports = []
     for i, sup in enumerate(data.get("support", [])):
         where = f"support[{i}]"

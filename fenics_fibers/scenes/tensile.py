@@ -441,12 +441,12 @@ class TensileTest:
         opts.pop("descent", None)
         # likewise the boundary options at their defaults, which were the only behaviour
         # before they were options
-        # ``vector`` was the only rotation interpolation before it was an option
-        if opts.get("model") == "reissner":
-            opts["rotation_interpolation"] = opts.get("rotation_interpolation") or "vector"
-        for key, default in (("grips", "sliding"), ("held_rotations", "none"), ("rotation_interpolation", "vector")):
+        for key, default in (("grips", "sliding"), ("held_rotations", "none")):
             if opts.get(key) == default:
                 opts.pop(key)
+        # likewise ``vector``, the only rotation interpolation before it was an option (None means it)
+        if opts.get("rotation_interpolation") in (None, "vector"):
+            opts.pop("rotation_interpolation", None)
         if not schedule:
             # the schedule may grow, and the solver strategy may change, on a resume (a
             # stuck run can continue with other solver settings); the physics may not
