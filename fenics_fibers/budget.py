@@ -14,12 +14,13 @@ from typing import Any
 
 from fenics_fibers.errors import InputError
 
-__all__ = ["LIMITS", "check_count", "estimate_network_size", "check_network_size", "dofs_per_node"]
+__all__ = ["LIMITS", "check_count", "check_step_count", "estimate_network_size", "check_network_size", "dofs_per_node"]
 
 #: (warn above, refuse above) for each kind of work.
 LIMITS: dict[str, tuple[float, float]] = {
     "recorded strains": (1_000, 10_000),       # the paper records 25; each record is a probe set + fields
     "load steps": (1_000, 10_000),             # recorded load values of a scene
+    "continuation steps": (10_000, 100_000),   # load range / max_step: one factorisation or more each
     "lattice sites": (1e5, 5e5),               # generation: paper preset 4.6e3 (2 s), 20 cells 3.4e4 (11 s)
     "unknowns": (1e6, 1e7),                    # dofs of the beam problem (the paper preset: ~7e4)
 }
@@ -50,6 +51,29 @@ def check_count(n: float, kind: str, *, file: Any = None, field: str | None = No
         where = ": ".join(str(p) for p in (file, field) if p is not None)
         warnings.warn(f"{where + ': ' if where else ''}about {n:.3g} {kind} (more than {soft:.3g}{extra}); "
                       "this will take long", stacklevel=3)
+
+
+def check_step_count(span: float, max_step: float | None, *, file: Any = None, field: str = "max_step") -> None:
+    """Refuse (or warn about) a largest continuation step that needs too many steps.
+
+    Every continuation step costs at least one factorisation, so ``span / max_step`` is a
+    lower bound of the work (a 4-element beam: about 5 ms a step; the paper network about
+    0.4 s).
+
+    Args:
+        span: The load range the run covers (largest absolute recorded load value; strain for
+            a tensile test).
+        max_step: The largest step (None: no limit but the record spacing).
+        file: File named in the message.
+        field: The option named in the message.
+
+    Raises:
+        InputError: Above the hard limit of ``LIMITS["continuation steps"]``.
+    """
+    if max_step is None or not span > 0 or not max_step > 0:
+        return
+    check_count(abs(span) / max_step, "continuation steps", file=file, field=field, value=max_step,
+                detail=f"max_step = {max_step:g} over a load range of {abs(span):g}")
 
 
 def dofs_per_node(element: str = "P1P1") -> float:

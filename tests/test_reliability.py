@@ -639,6 +639,38 @@ def test_too_many_scene_steps(tmp_path, steps, field):
     assert not (tmp_path / "out").exists()
 
 
+def test_too_small_max_step(tmp_path):
+    """max_step = 1e-6 over a load range of 1: 1e6 continuation steps of at least one
+    factorisation each (a legal value that ran for hours): refused before any work."""
+    scene = _beam_scene(tmp_path, "values = [0.5, 1.0]",
+                        extra="[solver]\nmax_step = 1e-6\ninitial_step = 1e-6\nmin_step = 1e-7\n")
+    res = cli("solve", scene, "--out", tmp_path / "out")
+    check_one_line(res, str(scene), "solver.max_step", "continuation steps")
+    assert not (tmp_path / "out").exists()
+
+
+def test_small_max_step_warns(tmp_path):
+    """2e4 continuation steps: above the soft limit, a warning with the estimate (the run is kept
+    from starting by an output folder that holds a finished run)."""
+    scene = _beam_scene(tmp_path, "values = [1.0]", extra="[solver]\nmax_step = 5e-5\ninitial_step = 5e-5\n")
+    (tmp_path / "out").mkdir()
+    (tmp_path / "out" / "meta.json").write_text('{"status": "complete"}')
+    res = cli("solve", scene, "--out", tmp_path / "out")
+    assert "about 2e+04 continuation steps" in res.stderr and "warning" in res.stderr, res.stderr
+
+
+def test_tensile_max_step_budget():
+    from fenics_fibers.errors import InputError
+    from fenics_fibers.scenes.tensile import TensileOptions
+    from fenics_fibers.solver.continuation import ContinuationOptions
+
+    with pytest.raises(InputError, match="continuation steps"):
+        TensileOptions(max_strain=0.6, continuation=ContinuationOptions(max_step=1e-6)).record_points()
+    with pytest.raises(InputError, match="continuation steps"):
+        TensileOptions(strains=[0.1, 0.6], continuation=ContinuationOptions(max_step=1e-6)).record_points()
+    assert len(TensileOptions(max_strain=0.6, continuation=ContinuationOptions(max_step=1e-3)).record_points()) > 1
+
+
 def test_too_many_scene_values(tmp_path):
     values = ", ".join(f"{(i + 1) * 1e-4:.4f}" for i in range(10001))
     scene = _beam_scene(tmp_path, f"values = [{values}]")

@@ -63,8 +63,10 @@ def values_for(key: str, bad: bool = True) -> st.SearchStrategy:
         good = st.floats(min_value=max(lo, 1e-12), max_value=min(hi, 1.0), allow_nan=False)
         if key in ("rtol", "atol"):
             good = st.sampled_from([1e-10, 1e-8, 1e-12])
-        if key in ("initial_step", "min_step", "max_step"):
+        if key in ("initial_step", "min_step"):
             good = st.sampled_from([1e-5, 1e-3, 0.1, 0.5])
+        if key == "max_step":  # a legal max_step far below 1e-3 is a long run, not a hang (budget: test_reliability)
+            good = st.sampled_from([1e-3, 0.1, 0.5])
         wrong = st.one_of(st.sampled_from([lo - 1, hi * 10, -abs(hi), 0.0]), junk)
     return st.one_of(good, wrong) if bad else good
 

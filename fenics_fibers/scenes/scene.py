@@ -243,7 +243,7 @@ def parse_scene(data: dict[str, Any], source: str | os.PathLike | None = None) -
     check_expressions([s.value for s in supports] + [f for ld in loads for f in ld.force + ld.moment],
                       visited_loads(steps))
     solver = ck.table(data.get("solver", {}), "solver", _SOLVER_KEYS)
-    solver_from_table(solver, file)  # checked now, not at the first snap
+    solver_from_table(solver, file, span=max(abs(v) for v in steps))  # checked now, not at the first snap
     out = ck.table(data.get("output", {}), "output", {"fields": bool, "groups": list})
     mesh_path = Path(mesh["file"])
     if not mesh_path.is_absolute():

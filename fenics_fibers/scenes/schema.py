@@ -89,7 +89,8 @@ DESCENT_KEYS = {"descent": ("method", str), "descent_iterations": ("max_iteratio
                 "shift_memory": ("shift_memory", bool)}
 
 
-def solver_from_table(solver: dict[str, Any], file: object = None, where: str = "solver"):  # noqa: ANN201
+def solver_from_table(solver: dict[str, Any], file: object = None, where: str = "solver",  # noqa: ANN201
+                      span: float | None = None):
     """The Newton, continuation and descent options set by a ``[solver]`` table.
 
     Keys are routed by name: fields of NewtonOptions, fields of ContinuationOptions, and
@@ -99,6 +100,9 @@ def solver_from_table(solver: dict[str, Any], file: object = None, where: str = 
         solver: The parsed table (types already checked).
         file: The file named in the messages.
         where: The table's name in the messages.
+        span: The load range of the run (largest absolute load value), if known: a
+            ``max_step`` that needs more continuation steps than
+            :data:`fenics_fibers.budget.LIMITS` allows is refused.
 
     Returns:
         ``(NewtonOptions, ContinuationOptions, DescentOptions)``.
@@ -114,6 +118,7 @@ def solver_from_table(solver: dict[str, Any], file: object = None, where: str = 
     def pick(cls: type) -> dict[str, Any]:
         return {k: v for k, v in solver.items() if k in cls.__dataclass_fields__ and k not in DESCENT_KEYS}
 
+    from fenics_fibers.budget import check_step_count
     from fenics_fibers.solver.options import check_solver_options
 
     try:
@@ -124,6 +129,8 @@ def solver_from_table(solver: dict[str, Any], file: object = None, where: str = 
     try:
         newton, cont = NewtonOptions(**pick(NewtonOptions)), ContinuationOptions(**pick(ContinuationOptions))
         check_solver_options(newton, cont, descent)  # every option and their relations, at once
+        if span is not None:
+            check_step_count(span, cont.max_step)
     except InputError as exc:  # named by the option keys (fenics_fibers.solver.options)
         raise SceneError(exc.message, file=file, field=f"{where}.{exc.field}", value=exc.value) from None
     return newton, cont, descent

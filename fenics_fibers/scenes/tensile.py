@@ -176,16 +176,19 @@ class TensileOptions:
         if self.held_rotations not in HELD_ROTATIONS:
             raise InputError(f"held_rotations must be one of {', '.join(HELD_ROTATIONS)}", field="held_rotations",
                              value=self.held_rotations)
+        from fenics_fibers.budget import check_count, check_step_count
+
         if self.strains is None:
             sign = -1.0 if self.max_strain < 0 else 1.0
+            check_step_count(abs(self.max_strain), self.continuation.max_step)
             return [sign * v + 0.0 for v in record_strains(abs(self.max_strain), self.record_every)]
-        from fenics_fibers.budget import check_count
 
         check_count(len(self.strains), "recorded strains", field="strains", value=len(self.strains))
         s = [float(v) for v in self.strains]
         if not s or s[0] != 0.0:
             s = [0.0] + s
         sign = 1.0 if s[-1] >= 0 else -1.0
+        check_step_count(max(abs(v) for v in s), self.continuation.max_step)
         for a, b in zip(s, s[1:]):
             if not sign * b > sign * a:
                 raise InputError("recorded strains must move away from 0 monotonically", field="strains",
