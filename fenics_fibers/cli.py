@@ -226,7 +226,7 @@ def _load_commands() -> None:
     """Import modules that register further commands."""
     import importlib
 
-    for mod in ("fenics_fibers.scenes.cli", "fenics_fibers.analysis.cli"):
+    for mod in ("fenics_fibers.scenes.cli", "fenics_fibers.analysis.cli", "fenics_fibers.verification.cli"):
         try:
             importlib.import_module(mod)
         except ModuleNotFoundError as exc:  # an optional command module that is absent

@@ -12,7 +12,8 @@ MPIEXEC=${MPIEXEC:-$VENV/bin/mpiexec}
 export OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1
 export OMP_NUM_THREADS=1 MPLBACKEND=Agg
 status=0
-cores=$(nproc 2>/dev/null || echo 2)
+# cores this process may use (not nproc: it follows OMP_NUM_THREADS, set to 1 above)
+cores=$("$PY" -c 'import os; print(len(os.sched_getaffinity(0)))' 2>/dev/null || echo 1)
 WORKERS=${TEST_WORKERS:-$(( cores < 4 ? cores : 4 ))}
 run() {
   echo "+ $*"

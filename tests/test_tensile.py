@@ -81,6 +81,52 @@ def test_probe_methods_agree_at_small_amplitude(tmp_path):
     for r in rows:
         if r["strain"] == "0.0":
             assert float(r["fold_change"]) == 1.0
+    # small finite probes are linear: no descent, the secant is the tangent, and the work of
+    # the probe is the change of the elastic energy (the trapezoid rule is exact for a
+    # linear response)
+    tangent = {(r["strain"], r["node"], r["direction"]): float(r["k_uN_per_um"]) for r in rows
+               if r["method"] == "tangent"}
+    for r in rows:
+        if r["method"] == "tangent":
+            assert r["linear"] == "" and r["secant_to_tangent"] == ""
+            continue
+        kt = tangent[(r["strain"], r["node"], r["direction"])]
+        assert float(r["k_tangent_uN_per_um"]) == pytest.approx(kt, rel=1e-12)
+        assert float(r["secant_to_tangent"]) == pytest.approx(float(r["k_uN_per_um"]) / kt, rel=1e-12)
+        assert int(r["linear"]) == 1 and int(r["probe_descents"]) == 0
+        work = float(r["work_uN_um"])
+        assert work > 0
+        assert abs(float(r["energy_released_uN_um"])) < 1e-3 * work
+
+
+def test_large_finite_probes_are_flagged_and_left_out_of_the_summaries(tmp_path):
+    """A 3 um push on a 4-cell network at 20 % strain leaves the linear range: those rows
+    carry linear = 0 and the summary counts them out; the tangent rows stay."""
+    from fenics_fibers.analysis.curves import probe_summary
+
+    net = small_network()
+    probes = ProbeOptions(count=3, methods=("tangent", "displacement"), displacement=3.0, substeps=6)
+    test = TensileTest(net, TensileOptions(strains=[0.2], probes=probes, fields=False), comm=MPI.COMM_SELF)
+    test.run(tmp_path)
+    rows = read_csv(tmp_path / "probes.csv")
+    finite = [r for r in rows if r["method"] == "displacement"]
+    flagged = [r for r in finite if r["linear"] == "0"]
+    assert flagged, [(r["secant_to_tangent"], r["probe_descents"]) for r in finite]
+    for r in flagged:
+        assert (int(r["probe_descents"]) > 0 or abs(float(r["secant_to_tangent"]) - 1) > 0.1
+                or abs(float(r["energy_released_uN_um"])) > 0.1 * float(r["work_uN_um"]))
+    for r in finite:
+        if r["linear"] == "1":
+            assert int(r["probe_descents"]) == 0 and abs(float(r["secant_to_tangent"]) - 1) <= 0.1
+    summ = probe_summary(rows)
+    for q in summ:
+        if q["method"] == "displacement" and q["quantity"].startswith("fold_change_"):
+            d = q["quantity"][-1]
+            at = [r for r in finite if float(r["strain"]) == q["strain"] and r["direction"] == d]
+            assert q["excluded"] == sum(r["linear"] == "0" for r in at)
+            assert q["n"] + q["excluded"] == len(at)
+        if q["method"] == "tangent":
+            assert q["excluded"] == 0
 
 
 def test_probes_do_not_change_the_stored_state(tmp_path):
@@ -456,6 +502,7 @@ def test_grips_are_physics_for_a_resume_and_checked(tmp_path):
     t = TensileTest(net, TensileOptions(**base), comm=MPI.COMM_SELF)
     old = t.options.as_dict()
     del old["grips"], old["held_rotations"], old["descent"], old["rotation_interpolation"]
+    del old["probes"]["linearity_tolerance"]
     data = json.dumps({"options": old, "nodes": net.num_nodes, "elements": net.num_elements,
                        "coords": hashlib.sha256(net.nodes.tobytes()).hexdigest()}, sort_keys=True)
     assert t._fingerprint() == hashlib.sha256(data.encode()).hexdigest()[:16]
@@ -515,3 +562,36 @@ def test_fields_read_back_with_meshio_as_reference_points_plus_displacement(tmp_
     energies = test.system.element_energies()
     for part in ("stretch", "bending", "torsion", "shear"):
         assert np.allclose(mesh.cell_data[f"energy_{part}"][0], energies[part], rtol=1e-12, atol=1e-300)
+
+
+def test_rebases_are_suspended_inside_the_block():
+    from fenics_fibers.mesh import create_network_mesh
+    from fenics_fibers.physics.beam import BeamSystem
+
+    s = BeamSystem(create_network_mesh(small_network(cells=2), MPI.COMM_SELF), rotation_update="incremental")
+    assert s.needs_rebase()
+    with pytest.raises(RuntimeError):
+        with s.rebases_suspended():
+            assert not s.needs_rebase() and not s.rotation_too_large()
+            raise RuntimeError("leaves the block")
+    assert s.needs_rebase()
+
+
+@pytest.mark.slow
+def test_finite_probes_match_the_tangent_where_a_rebase_is_due(tmp_path):
+    """5^3 network, seed 7, D 300 nm, to 30 %: at 20 and 30 % the largest rotation is past the
+    rebase angle. The force probe (0.02 um) must match the tangent and release no energy;
+    before probes suspended rebases, its first step rebased the rotations and it measured a
+    re-equilibrated state (k off by up to 3x, energy released 30-600x its work). ~100 s."""
+    net = generate_network(LatticeParameters(cells=5, z=3.7, seed=7, radius=0.15))
+    probes = ProbeOptions(count=4, methods=("tangent", "force", "displacement"))
+    TensileTest(net, TensileOptions(max_strain=0.3, record_every=0.05, probes=probes, fields=False),
+                comm=MPI.COMM_SELF).run(tmp_path)
+    rows = read_csv(tmp_path / "probes.csv")
+    assert {r["strain"] for r in rows} >= {"0.2", "0.3"}
+    for r in rows:
+        if r["method"] == "force":
+            assert abs(float(r["secant_to_tangent"]) - 1) < 0.01, r
+        if r["method"] != "tangent":
+            assert abs(float(r["energy_released_uN_um"])) < 2e-3 * float(r["work_uN_um"]), r
+            assert r["linear"] == "1", r

@@ -4,7 +4,8 @@
   :math:`\\varepsilon_{cr}`), interpolated linearly in :math:`\\log(U_s/U_b)`.
 * :func:`finite_difference_modulus`: :math:`d\\sigma/d\\varepsilon` from the recorded
   stress curve (central differences; one-sided at the ends), to check the tangent modulus.
-* :func:`probe_summary`: fold change per direction and Y/X anisotropy per node, with mean
+* :func:`probe_summary`: fold change per direction and Y/X anisotropy per node (linear rows
+  only, :func:`is_nonlinear_probe`), with mean
   and standard error over nodes (paper Fig. 4-5).
 """
 
@@ -15,7 +16,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["critical_strain", "finite_difference_modulus", "probe_summary", "mean_se"]
+__all__ = ["critical_strain", "finite_difference_modulus", "probe_summary", "is_nonlinear_probe", "mean_se"]
 
 
 def critical_strain(rows: Sequence[dict], key: str = "Us_over_Ub") -> float | None:
@@ -58,31 +59,63 @@ def mean_se(values: Sequence[float]) -> tuple[float, float, int]:
     return float(np.mean(v)), se, len(v)
 
 
+def is_nonlinear_probe(row: dict) -> bool:
+    """Whether a probe row is a finite probe flagged ``linear = 0`` (tangent rows and files
+    written before the flag existed have none and count as linear).
+
+    Args:
+        row: A probe row (values as numbers or as CSV strings).
+
+    Returns:
+        True if the row must be left out of the summaries.
+    """
+    try:
+        flag = float(row.get("linear", ""))
+    except (TypeError, ValueError):  # no flag ("" in a CSV, None)
+        return False
+    return flag == 0.0  # NaN (no flag, as a number) is not 0
+
+
 def probe_summary(probe_rows: Sequence[dict]) -> list[dict]:
     """Mean +- s.e. over nodes of the fold change (per direction) and of the Y/X anisotropy.
 
+    Finite-probe rows whose response was not linear (``linear = 0``, see
+    :mod:`fenics_fibers.scenes.probes`) are left out and counted in ``excluded``.
+
     Args:
-        probe_rows: Rows with ``strain, node, direction, method, k_uN_per_um, fold_change``.
+        probe_rows: Rows with ``strain, node, direction, method, k_uN_per_um, fold_change``
+            (and optionally ``linear``).
 
     Returns:
-        Rows ``{strain, method, quantity, mean, se, n}`` with quantity ``fold_change_x``,
-        ``fold_change_y``, ``k_x``, ``k_y`` (uN/um) and ``anisotropy_yx`` (fold change y /
-        fold change x of each node, as in the paper).
+        Rows ``{strain, method, quantity, mean, se, n, excluded}`` with quantity
+        ``fold_change_x``, ``fold_change_y``, ``k_x``, ``k_y`` (uN/um) and ``anisotropy_yx``
+        (fold change y / fold change x of each node, as in the paper); ``excluded`` is the
+        number of non-linear rows left out at that strain and method (per direction for the
+        per-direction quantities).
     """
     by = defaultdict(dict)
+    dropped = defaultdict(set)
     for r in probe_rows:
-        by[(float(r["strain"]), r["method"])][(int(r["node"]), r["direction"])] = (
-            float(r["k_uN_per_um"]), float(r["fold_change"]))
+        key = (float(r["strain"]), r["method"])
+        by.setdefault(key, {})
+        if is_nonlinear_probe(r):
+            dropped[key].add((int(r["node"]), r["direction"]))
+            continue
+        by[key][(int(r["node"]), r["direction"])] = (float(r["k_uN_per_um"]), float(r["fold_change"]))
     out = []
     for (strain, method), vals in sorted(by.items()):
-        dirs = sorted({d for _, d in vals})
+        gone = dropped[(strain, method)]
+        dirs = sorted({d for _, d in vals} | {d for _, d in gone})
         for d in dirs:
+            n_out = sum(1 for _, dd in gone if dd == d)
             for q, idx in ((f"fold_change_{d}", 1), (f"k_{d}", 0)):
                 m, se, n = mean_se([v[idx] for (node, dd), v in vals.items() if dd == d])
-                out.append({"strain": strain, "method": method, "quantity": q, "mean": m, "se": se, "n": n})
+                out.append({"strain": strain, "method": method, "quantity": q, "mean": m, "se": se, "n": n,
+                            "excluded": n_out})
         if "x" in dirs and "y" in dirs:
-            nodes = sorted({node for node, _ in vals})
+            nodes = sorted({node for node, _ in vals} | {node for node, _ in gone})
             ani = [vals[(n, "y")][1] / vals[(n, "x")][1] for n in nodes if (n, "x") in vals and (n, "y") in vals]
             m, se, n = mean_se(ani)
-            out.append({"strain": strain, "method": method, "quantity": "anisotropy_yx", "mean": m, "se": se, "n": n})
+            out.append({"strain": strain, "method": method, "quantity": "anisotropy_yx", "mean": m, "se": se, "n": n,
+                        "excluded": len({node for node, _ in gone})})
     return out

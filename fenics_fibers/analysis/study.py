@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from fenics_fibers.analysis.curves import critical_strain, mean_se
+from fenics_fibers.analysis.curves import critical_strain, is_nonlinear_probe, mean_se
 from fenics_fibers.io.results import ResultFolder, read_csv
 
 __all__ = ["summarize_study", "collect_runs"]
@@ -95,6 +95,8 @@ def summarize_study(study: Any, out: str | Path) -> dict[str, int]:
     for r in runs:
         per = defaultdict(dict)
         for row in r["probes"]:
+            if is_nonlinear_probe(row):  # a finite probe that left the linear range
+                continue
             key = (r["z"], r["diameter"], _f(row["strain"]), row["method"])
             fc[key + (row["direction"],)].append(_f(row["fold_change"]))
             per[key][(row["node"], row["direction"])] = _f(row["fold_change"])

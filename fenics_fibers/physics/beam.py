@@ -23,6 +23,8 @@ smooth beams (roll-up, elastica). More Gauss points than the reduced rule lock a
 
 from __future__ import annotations
 
+import contextlib
+from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import cached_property
 
@@ -177,6 +179,7 @@ class BeamSystem:
         self.material = material or Material()
         strain_fn, self.has_rotations, self.nonlinear = MODELS[model]
         self.rotation_update = rotation_update if model == "reissner" else "total"
+        self._no_rebase = False
         self.disc = discretisation or Discretisation()
         rotation_interpolation = check_rotation_interpolation(rotation_interpolation, self.disc)
         self.rotation_interpolation = rotation_interpolation if model == "reissner" else "vector"
@@ -382,10 +385,35 @@ class BeamSystem:
         self.Kn.x.array[:] = 0.0
 
     def needs_rebase(self) -> bool:
-        """Whether the rotation update rule asks for a rebase at the current state."""
-        if (self.Rn is None and self.base is None) or self.rotation_update == "total":
+        """Whether the rotation update rule asks for a rebase at the current state (never
+        inside :meth:`rebases_suspended`)."""
+        if (self.Rn is None and self.base is None) or self.rotation_update == "total" or self._no_rebase:
             return False
         return self.rotation_update == "incremental" or self.max_rotation() > AUTO_REBASE_ANGLE
+
+    def rotation_too_large(self) -> bool:
+        """Whether the largest nodal rotation unknown exceeds ``AUTO_REBASE_ANGLE`` (rad) and a
+        rebase is allowed (rotations, not ``total``, not inside :meth:`rebases_suspended`):
+        the rule the energy descents move their base by, under every update rule."""
+        if (self.Rn is None and self.base is None) or self.rotation_update == "total" or self._no_rebase:
+            return False
+        return self.max_rotation() > AUTO_REBASE_ANGLE
+
+    @contextlib.contextmanager
+    def rebases_suspended(self) -> Iterator[None]:
+        """No rebase inside this block (:meth:`needs_rebase` is False).
+
+        For small excursions from a stored state, such as a stiffness probe: under the
+        ``vector`` interpolation a rebase changes the discrete energy slightly, so a probe
+        that rebased at its first step would measure the response of a re-equilibrated,
+        different state (on a 5^3 network at 30 % strain: energy released 2e-4 uN um, 30-600
+        times the probe's work, and force-probe k off by up to 3x).
+        """
+        before, self._no_rebase = self._no_rebase, True
+        try:
+            yield
+        finally:
+            self._no_rebase = before
 
     def rebase(self) -> None:
         """Make the current rotations the base and zero the rotation unknown.

@@ -66,7 +66,7 @@ from typing import Any
 
 import numpy as np
 
-from fenics_fibers.analysis.curves import mean_se
+from fenics_fibers.analysis.curves import is_nonlinear_probe, mean_se
 from fenics_fibers.io.atomic import ensure_dir, write_text
 from fenics_fibers.io.results import ResultFolder, read_csv, read_pvd
 from fenics_fibers.plotting.curves import save_figure
@@ -521,6 +521,8 @@ def _node_anisotropy(ctx: _Ctx, z: float, d: float, method: str) -> dict[float, 
     """Per-node Y/X anisotropy (fold change y / fold change x) at every strain."""
     per: dict[tuple, dict] = defaultdict(dict)
     for r in _select(ctx.tables["probes"], z, d, method=method):
+        if is_nonlinear_probe(r):  # a finite probe that left the linear range
+            continue
         per[(r["run"], r["seed"], _key(r["strain"]))][(int(r["node"]), r["direction"])] = r["fold_change"]
     out: dict[float, list[dict]] = defaultdict(list)
     for (run, seed, s), vals in sorted(per.items()):

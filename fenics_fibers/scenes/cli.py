@@ -122,6 +122,10 @@ def _stretch_command(sub: argparse._SubParsersAction) -> None:
                    help="comma-separated probe methods: tangent, force, displacement (default tangent)")
     p.add_argument("--probe-displacement", type=positive(), default=0.2,
                    help="amplitude of the displacement probe in um (default 0.2, as the paper)")
+    p.add_argument("--probe-linearity-tolerance", type=positive(), default=0.1, metavar="TOL",
+                   help="a force or displacement probe row counts as linear (linear = 1 in probes.csv, kept in "
+                   "the summaries) if it needed no descent, |k/k_tangent - 1| <= TOL and the energy it "
+                   "released is <= TOL times its work (default 0.1)")
     p.add_argument("--no-fields", action="store_true", help="do not write VTU fields")
     add_solver_options(p)
     p.add_argument("-o", "--out", required=True, help="output folder")
@@ -146,7 +150,7 @@ def _stretch(args: argparse.Namespace) -> int:
             raise InputError("probe nodes must be integers", field="--probe-nodes", value=args.probe_nodes) from None
     methods = tuple(m.strip() for m in args.probe_method.split(",") if m.strip())
     probes = ProbeOptions(count=args.probes if nodes is None else len(nodes), nodes=nodes, methods=methods,
-                          displacement=args.probe_displacement)
+                          displacement=args.probe_displacement, linearity_tolerance=args.probe_linearity_tolerance)
     opts = TensileOptions(axis=args.axis, grips=args.grips, held_rotations=args.held_rotations,
                           max_strain=args.max_strain, record_every=args.record_every, model=args.model,
                           element=args.element, E=args.E, nu=args.nu, radius=radius_from_args(args), probes=probes,

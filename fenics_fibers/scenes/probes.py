@@ -16,6 +16,21 @@ along a direction :math:`e` and the local stiffness is measured three ways:
     least-squares line through the reaction force against :math:`\delta` (with the
     origin).
 
+A finite probe (``force``, ``displacement``) can leave the linear range: near an
+instability of the stretched state the push itself snaps something. Every finite row
+therefore says whether its response was linear: ``k_tangent_uN_per_um`` and
+``secant_to_tangent`` (its k over the tangent k of the same node and direction),
+``work_uN_um`` (work of the probe, trapezoid rule over the sub-steps) and
+``energy_released_uN_um`` (work minus the change of the internal energy: zero along an
+elastic path up to the quadrature error, positive when the probe snapped), ``probe_descents``
+(energy descents the continuation needed) and ``linear``: 1 if there was no descent,
+``|secant_to_tangent - 1| <= tol`` and ``|energy_released| <= tol * work`` with
+``tol = ProbeOptions.linearity_tolerance``, else 0. The energy test matters: Newton can
+carry a probe over a small energy barrier next to the stored state without any descent,
+and the row then measures a different equilibrium. The summaries
+(:func:`fenics_fibers.analysis.curves.probe_summary`) leave out rows with ``linear = 0``
+and count them.
+
 A probe never changes the stored state: it is restored exactly afterwards.
 """
 
@@ -53,6 +68,9 @@ class ProbeOptions:
         displacement: Amplitude of the displacement probe, um (paper: 0.2 um).
         substeps: Sub-steps of the displacement probe.
         force_amplitude: Displacement the force probe aims at, um (F = k_tangent * this).
+        linearity_tolerance: Largest ``|k / k_tangent - 1|`` and largest energy released
+            per unit work (both dimensionless) of a finite probe row that still counts as
+            linear (see the module docstring).
     """
 
     count: int = 14
@@ -62,6 +80,7 @@ class ProbeOptions:
     displacement: float = 0.2
     substeps: int = 4
     force_amplitude: float = 0.02
+    linearity_tolerance: float = 0.1
 
     def __post_init__(self) -> None:
         for m in self.methods:
@@ -101,6 +120,9 @@ class ProbeOptions:
         check_length(self.displacement, "probe displacement", field="probe_displacement")
         if self.substeps < 1:
             raise InputError("need at least one sub-step", field="probe_substeps", value=self.substeps)
+        if not (0.0 < self.linearity_tolerance < 10.0):
+            raise InputError("the linearity tolerance must be in (0, 10) (a ratio)", field="--probe-linearity-tolerance",
+                             value=self.linearity_tolerance)
 
 
 def central_nodes(network: Network, count: int, min_degree: int = 3) -> npt.NDArray[np.int64]:
@@ -208,7 +230,8 @@ class LocalProbes:
         """Probe every node and direction with every method.
 
         Returns:
-            Rows ``{node, direction, method, k_uN_per_um, amplitude_um}``; the state of the
+            Rows ``{node, direction, method, k_uN_per_um, amplitude_um}``; finite-probe rows
+            also carry the linearity columns of the module docstring. The state of the
             stretched problem is unchanged.
         """
         o = self.options
@@ -228,6 +251,17 @@ class LocalProbes:
                 if "tangent" in o.methods:
                     rows.append({"node": n, "direction": d, "method": "tangent", "k_uN_per_um": 1.0 / c,
                                  "amplitude_um": 0.0})
+        steps = [i / o.substeps for i in range(1, o.substeps + 1)]
+        with s.rebases_suspended():  # the probes measure this state's discrete energy
+            self._finite_probes(pairs, k_tan, steps, stored, rows)
+        restore(self.stretch, stored)
+        return rows
+
+    def _finite_probes(self, pairs: list[tuple[int, str]], k_tan: dict, steps: list[float], stored,  # noqa: ANN001
+                       rows: list[dict]) -> None:
+        """The force and displacement probes of every (node, direction), appended to ``rows``."""
+        o = self.options
+        s = self.stretch.system
         for n, d in pairs:
             e = np.zeros(3)
             e[_DIRS[d]] = 1.0
@@ -236,32 +270,64 @@ class LocalProbes:
                 force = k_tan[(n, d)] * o.force_amplitude
                 prob = StaticProblem(s, self.constraints, [NodalLoad("probe", force=lambda lam, f=force * e: lam * f,
                                                                      nodes=np.array([n]))])
+                e0 = prob.system.total_energy()
                 cont = self._continuation(prob)
-                cont.advance_to(1.0)
-                u = s.nodal_values([n])[0][_DIRS[d]] - u0
+                pts = [(0.0, 0.0)]  # (displacement along e, force), for the work
+
+                def rec_f(lam: float, n=n, d=d, u0=u0, force=force) -> None:
+                    pts.append((s.nodal_values([n])[0][_DIRS[d]] - u0, lam * force))
+
+                cont.run(steps, on_record=rec_f)
+                u = pts[-1][0]
                 rows.append({"node": n, "direction": d, "method": "force", "k_uN_per_um": force / u,
-                             "amplitude_um": u})
+                             "amplitude_um": u, **self._linearity(force / u, k_tan[(n, d)], pts, e0, prob, cont)})
                 self._count(cont)
                 restore(self.stretch, stored)
             if "displacement" in o.methods:
                 delta = o.displacement
                 con = Constraint("probe", [_DIRS[d]], lambda lam, dl=delta: lam * dl, nodes=np.array([n]), hold=True)
                 prob = StaticProblem(s, self.constraints + [con])
+                e0 = prob.system.total_energy()
                 cont = self._continuation(prob)
                 pts = [(0.0, 0.0)]
 
                 def rec(lam: float, prob=prob, d=d) -> None:
                     pts.append((lam * delta, prob.reactions("probe")[_DIRS[d]]))
 
-                cont.run([i / o.substeps for i in range(1, o.substeps + 1)], on_record=rec)
+                cont.run(steps, on_record=rec)
                 x, y = np.array(pts).T
-                k = np.polyfit(x, y, 1)[0]
-                rows.append({"node": n, "direction": d, "method": "displacement", "k_uN_per_um": float(k),
-                             "amplitude_um": delta})
+                k = float(np.polyfit(x, y, 1)[0])
+                rows.append({"node": n, "direction": d, "method": "displacement", "k_uN_per_um": k,
+                             "amplitude_um": delta, **self._linearity(k, k_tan[(n, d)], pts, e0, prob, cont)})
                 self._count(cont)
                 restore(self.stretch, stored)
-        restore(self.stretch, stored)
-        return rows
+
+    def _linearity(self, k: float, k_tangent: float, pts: list[tuple[float, float]], e0: float,
+                   prob: StaticProblem, cont: Continuation) -> dict:
+        """The linearity columns of one finite probe row.
+
+        Args:
+            k: The probe's stiffness, uN/um.
+            k_tangent: The tangent stiffness of the same node and direction, uN/um.
+            pts: ``(displacement um, force uN)`` along the probe, from (0, 0).
+            e0: Internal energy before the probe, uN um.
+            prob: The probe's problem, at the end state.
+            cont: The probe's continuation.
+
+        Returns:
+            ``k_tangent_uN_per_um``, ``secant_to_tangent``, ``work_uN_um``,
+            ``energy_released_uN_um``, ``probe_descents``, ``linear`` (1 or 0).
+        """
+        x, f = np.array(pts).T
+        work = float(np.sum(0.5 * (f[1:] + f[:-1]) * np.diff(x)))
+        released = work - (prob.system.total_energy() - e0)
+        ratio = k / k_tangent
+        descents = int(cont.counters["fallbacks"])  # every descent or local relaxation
+        tol = self.options.linearity_tolerance
+        linear = (descents == 0 and not cont.snaps and abs(ratio - 1.0) <= tol
+                  and abs(released) <= tol * abs(work))
+        return {"k_tangent_uN_per_um": k_tangent, "secant_to_tangent": ratio, "work_uN_um": work,
+                "energy_released_uN_um": released, "probe_descents": descents, "linear": int(linear)}
 
     def _count(self, cont: Continuation) -> None:
         self.factorizations += cont.counters["factorizations"]

@@ -75,7 +75,9 @@ GLOBAL_COLUMNS = [
     "max_rotation_rad", "newton_iterations", "steps", "fallbacks", "factorizations", "residual", "converged",
     "negative_eigenvalues", "wall_time_s",
 ]
-PROBE_COLUMNS = ["strain", "node", "direction", "method", "k_uN_per_um", "fold_change", "amplitude_um"]
+PROBE_COLUMNS = ["strain", "node", "direction", "method", "k_uN_per_um", "fold_change", "amplitude_um",
+                 "k_tangent_uN_per_um", "secant_to_tangent", "work_uN_um", "energy_released_uN_um", "probe_descents",
+                 "linear"]
 BEAD_COLUMNS = ["strain", "bead", "direction", "method", "k_uN_per_um", "fold_change", "G_eff_Pa"]
 
 
@@ -450,6 +452,9 @@ class TensileTest:
         # likewise ``vector``, the only rotation interpolation before it was an option (None means it)
         if opts.get("rotation_interpolation") in (None, "vector"):
             opts.pop("rotation_interpolation", None)
+        # likewise the probes' linearity tolerance at its default (0.1)
+        if isinstance(opts.get("probes"), dict) and opts["probes"].get("linearity_tolerance") == 0.1:
+            opts["probes"].pop("linearity_tolerance")
         if not schedule:
             # the schedule may grow, and the solver strategy may change, on a resume (a
             # stuck run can continue with other solver settings); the physics may not

@@ -447,14 +447,12 @@ class _Context:
         Returns:
             Whether the base was moved (x then holds the new unknown).
         """
-        from fenics_fibers.physics.beam import AUTO_REBASE_ANGLE
-
         p = self.p
         s = p.system
         if not self.allow_rebase or not s.has_rotations or s.rotation_update == "total":
             return False
         p.from_vec(x)
-        if s.max_rotation() <= AUTO_REBASE_ANGLE:
+        if not s.rotation_too_large():
             return False
         s.rebase()
         p.to_vec(x)
