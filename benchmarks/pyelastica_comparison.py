@@ -7,9 +7,9 @@ transverse tip force P = k EI / L^2 with k = 3 (reference tip deflection w / L =
 beam-benchmarks.md table 3). Units: um, uN, MPa.
 
 * fenics-fibers: static solve of the Reissner beam with the continuation engine
-  (:func:`verify.converged_continuation`: load 0 -> k in adaptive steps, polish, stability check),
+  (:func:`fenics_fibers.verification.beams.converged_continuation`: load 0 -> k in adaptive steps, polish, stability check),
   P1P1 with reduced integration (``Discretisation(1, 1, 1)``) and P2P1 (``Discretisation(2, 1, 2)``),
-  N elements on the oblique axis of ``verify.py``.
+  N elements on the oblique axis of :mod:`fenics_fibers.verification.beams`.
 * PyElastica (``pip install pyelastica``; a benchmark-only dependency, not in pyproject.toml):
   a ``CosseratRod.straight_rod`` of n elements, ``OneEndFixedBC`` (node 0 and the director of
   element 0), ``EndpointForces`` at the last node (applied in the first step), uniform
@@ -55,13 +55,15 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
+from fenics_fibers.verification import beams as _beams, cases as _cases
 
-import verify as V  # noqa: E402  (benchmarks/verify.py: beam build, continuation, references)
+HERE = Path(__file__).resolve().parent
+#: beam build, continuation and references of the verification cases
+V = SimpleNamespace(**{k: getattr(m, k) for m in (_beams, _cases) for k in dir(m) if not k.startswith("__")})
 
 __all__ = ["fe_solve", "pe_solve", "reference", "run", "render_markdown", "render_csv", "main"]
 
@@ -668,7 +670,7 @@ def caveats(raw: dict) -> str:
   reference" column shows how close the continuum limit of each code is to the reference used for it,
   i.e. how much of the error is not discretisation error. The references differ from the inextensible
   table by ~2e-4 at L/r = 100.
-- **Same problem, different geometry.** fenics-fibers solves on the oblique axis of `verify.py`
+- **Same problem, different geometry.** fenics-fibers solves on the oblique axis of `fenics_fibers.verification`
   (a 3D problem); PyElastica's rod lies along x (also a 3D code). Both are single-threaded here;
   fenics-fibers could use MPI ranks, PyElastica is serial.
 - **Noise.** The machine was shared; single runs of PyElastica in the sweep were not repeated.

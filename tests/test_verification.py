@@ -2,29 +2,26 @@
 
 Every test compares with an exact or independently computed value (closed forms, the
 elastica table, elliptic integrals, a shooting solution), never with a stored run. The
-cases themselves live in ``benchmarks/verify.py`` (which also writes the full table with
-refinement, timings and ranks); here each is run small. Serial tests use
+cases themselves live in :mod:`fenics_fibers.verification` (``benchmarks/verify.py`` writes
+the full table with refinement, timings and ranks; ``fenics-fibers verify`` its quick subset
+with PASS/FAIL); here each is run small. Serial tests use
 ``MPI.COMM_SELF``; the ``mpi`` test runs the cases on 2 ranks and checks them against the
 serial values computed in the test.
 """
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
-from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from fenics_fibers._mpi import MPI
+from fenics_fibers.verification import beams, cases, table
 
-_PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "verify.py"
-_spec = importlib.util.spec_from_file_location("fenics_fibers_verify", _PATH)
-V = importlib.util.module_from_spec(_spec)
-sys.modules[_spec.name] = V
-_spec.loader.exec_module(V)
+V = SimpleNamespace(**{k: getattr(m, k) for m in (beams, cases) for k in dir(m) if not k.startswith("__")},
+                    DISCS=table.DISCS)
 
 SELF = MPI.COMM_SELF
 P1 = V.DISCS["P1P1-q1"]
@@ -222,3 +219,40 @@ def test_cases_on_two_ranks_equal_serial():
     assert all(d < 1e-10 for d in diffs.values()), diffs
     # every rank holds the same numbers
     assert world.allreduce(max(diffs.values()), op=MPI.MAX) < 1e-10
+
+
+# ------------------------------------------------------------------ fenics-fibers verify
+def test_verify_command_passes_and_prints_the_table(capsys):
+    from fenics_fibers.cli import main
+
+    code = main(["verify", "--only", "cantilever twist", "--only", "closure 2pi (total)"])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    lines = [x for x in out.splitlines() if "PASS" in x or "FAIL" in x]
+    assert len(lines) == 2 and all("PASS" in x for x in lines), out
+    assert "2 of 2 rows pass" in out
+
+
+def test_verify_command_fails_on_a_failing_row(capsys, monkeypatch, tmp_path):
+    """A row whose bound the result cannot meet (1e-300 on a cantilever deflection) must turn
+    into FAIL and exit status 1, with the row in the CSV."""
+    import dataclasses
+
+    from fenics_fibers.cli import main
+
+    impossible = [dataclasses.replace(s, tolerance=table.Tolerance(1e-300)) for s in table.QUICK
+                  if s.case == "1 cantilever deflection"]
+    assert len(impossible) == 1
+    monkeypatch.setattr(table, "QUICK", impossible)
+    code = main(["verify", "-o", str(tmp_path / "v.csv")])
+    out = capsys.readouterr().out
+    assert code == 1 and "FAIL" in out and "0 of 1 rows pass" in out, out
+    assert "cantilever deflection" in (tmp_path / "v.csv").read_text() and ",False," in (tmp_path / "v.csv").read_text()
+
+
+def test_verify_command_refuses_an_unknown_series(capsys):
+    from fenics_fibers.cli import main
+
+    assert main(["verify", "--only", "no such case"]) == 2
+    err = capsys.readouterr().err
+    assert "--only" in err and "no verification series" in err
