@@ -141,3 +141,87 @@ def test_nematic_order_limits_and_statistics(tiny_network):
     assert s["mean_z"] == pytest.approx(sum(d * c for d, c in s["connectivity_histogram"].items())
                                         / (s["crosslinks"] + s["joints"]))
     assert s["fiber_length"]["min"] <= s["fiber_length"]["mean"] <= s["fiber_length"]["max"]
+
+
+def test_slenderness_is_judged_per_member_not_per_element():
+    """A 10 um beam of 40 elements of 0.25 um, r = 0.15 um, with every element its own fiber
+    label: each element is shorter than 2 r, but the member (root to tip) has L/r = 67 and
+    must be accepted; a member truly shorter than 2 r is still refused."""
+    from dataclasses import replace
+
+    from fenics_fibers.errors import NetworkError
+    from fenics_fibers.network.shapes import straight_beam
+    from fenics_fibers.network.validate import validate_network
+
+    beam = straight_beam(10.0, 40, 0.15)
+    frame = replace(beam, element_fiber=np.arange(40, dtype=np.int64), fiber_radius=np.full(40, 0.15))
+    assert np.allclose(frame.member_length, 10.0) and len(np.unique(frame.element_member)) == 1
+    validate_network(frame)
+    stub = straight_beam(1.0, 4, 0.6)  # L/r = 1.7
+    with pytest.raises(NetworkError, match="member length"):
+        validate_network(stub)
+
+
+def test_members_split_at_junctions():
+    """Three branches meeting at one node are three members; a kink (two elements) is not a split."""
+    from fenics_fibers.network.model import Network
+
+    nodes = np.array([[0, 0, 0], [1, 0, 0], [2, 0, 0], [1, 1, 0], [1, 2, 0], [2, 1, 0]], dtype=float)
+    elements = np.array([[0, 1], [1, 2], [1, 3], [3, 4], [3, 5]])
+    net = Network(nodes=nodes, elements=elements, element_fiber=np.arange(5), fiber_radius=np.full(5, 0.01),
+                  box=np.array([[0, 0, 0], [2, 2, 0.0]]), groups={})
+    m = net.element_member
+    assert len(np.unique(m)) == 5  # nodes 1 and 3 are junctions (degree 3): every element is a member
+    kink = Network(nodes=nodes[:3] + [[0, 0, 0], [0, 0.5, 0], [0, 0, 0]], elements=elements[:2],
+                   element_fiber=np.arange(2), fiber_radius=np.full(2, 0.01),
+                   box=np.array([[0, 0, 0], [2, 2, 0.0]]), groups={})
+    assert len(np.unique(kink.element_member)) == 1
+    assert kink.member_length[0] == pytest.approx(2 * np.hypot(1.0, 0.5))
+
+
+def test_one_element_per_fiber_warns():
+    """One P1P1 element per fiber locks (docs/defaults.md): a warning naming the share of
+    single-element members; 2 elements per fiber give none."""
+    import warnings
+
+    from fenics_fibers._mpi import MPI
+    from fenics_fibers.errors import LockingWarning
+    from fenics_fibers.mesh import create_network_mesh
+    from fenics_fibers.physics.beam import BeamSystem
+
+    one = generate_network(LatticeParameters(cells=3, cell_size=5.0, elements_per_fiber=1, seed=1))
+    with pytest.warns(LockingWarning, match="members .* are one P1P1"):
+        BeamSystem(create_network_mesh(one, MPI.COMM_SELF))
+    two = generate_network(LatticeParameters(cells=3, cell_size=5.0, elements_per_fiber=2, seed=1))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", LockingWarning)
+        BeamSystem(create_network_mesh(two, MPI.COMM_SELF))
+        BeamSystem(create_network_mesh(one, MPI.COMM_SELF), model="truss")
+
+
+def test_face_groups_hold_the_same_material_at_every_refinement():
+    """A face group holds the lattice nodes on the plane and, at m > 1 elements per fiber,
+    the inner nodes of the fibers that lie in the plane - and nothing else. Along such a
+    fiber the held displacement components vanish between its ends already at m = 1 (P1
+    interpolation of held end values), so the boundary condition is the same at every m;
+    only the node count grows."""
+    nets = {m: generate_network(LatticeParameters(cells=3, cell_size=5.0, elements_per_fiber=m, seed=4))
+            for m in (1, 2, 4)}
+    base = nets[1]
+    for face, nodes in base.groups.items():
+        ref = {tuple(np.round(base.nodes[n], 9)) for n in nodes}
+        for m, net in nets.items():
+            grp = net.groups[face]
+            lattice = {tuple(np.round(net.nodes[n], 9)) for n in grp if net.node_fiber_degree[n] != 0
+                       and net.node_element_degree[n] != 2 or tuple(np.round(net.nodes[n], 9)) in ref}
+            assert lattice == ref, (face, m)
+            on = np.zeros(net.num_nodes, dtype=bool)
+            on[grp] = True
+            for n in grp:
+                if tuple(np.round(net.nodes[n], 9)) in ref:
+                    continue
+                # an inner fiber node: every element of its fiber has both ends on the face
+                fib = net.element_fiber[np.nonzero((net.elements == n).any(axis=1))[0][0]]
+                assert on[net.elements[net.element_fiber == fib]].all(), (face, m, n)
+    # the case is not vacuous: some fibers lie in a face plane, so the groups do grow with m
+    assert sum(len(nets[4].groups[f]) - len(base.groups[f]) for f in base.groups) > 0

@@ -141,6 +141,33 @@ class Network:
         return np.bincount(self.element_fiber, weights=self.element_length, minlength=self.num_fibers)
 
     @cached_property
+    def element_member(self) -> npt.NDArray[np.int64]:
+        """Member index of every element (M,).
+
+        A member is the polyline between two nodes that are not plain chain nodes (ends,
+        junctions: nodes where one or three or more elements meet): the structural piece
+        of a fiber or a frame, whatever the number of elements or fiber labels it is split
+        into. The elements at a node of element degree 2 belong to one member.
+        """
+        from scipy.sparse import coo_matrix
+        from scipy.sparse.csgraph import connected_components
+
+        m = self.num_elements
+        ends = self.elements.ravel()
+        elem = np.repeat(np.arange(m), 2)
+        on_chain = self.node_element_degree[ends] == 2
+        order = np.argsort(ends[on_chain], kind="stable")
+        pairs = elem[on_chain][order].reshape(-1, 2)  # the two elements at each chain node
+        graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(m, m))
+        return connected_components(graph, directed=False)[1].astype(np.int64)
+
+    @cached_property
+    def member_length(self) -> npt.NDArray[np.float64]:
+        """Length of the member (see :attr:`element_member`) of every element (M,), in um."""
+        label = self.element_member
+        return np.bincount(label, weights=self.element_length)[label]
+
+    @cached_property
     def node_fiber_degree(self) -> npt.NDArray[np.int64]:
         """Number of distinct fibers meeting at every node (N,)."""
         pairs = np.unique(

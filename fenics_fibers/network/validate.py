@@ -144,16 +144,20 @@ def validate_network(network: Network, source: object = None, *, connected: bool
         raise NetworkError("fiber radius must be positive and finite (um)", file=source,
                            field=f"radius of fiber {i}", value=float(r[i]))
     _length(r, "fiber radius", source, "radius")
-    lf = network.fiber_length
-    if np.median(r) > 0.5 * np.median(lf):
+    # slenderness per member (the polyline between junctions), not per element or fiber
+    # label: a frame whose every element is its own fiber is as slender as its members
+    lm = network.member_length
+    re = r[f]
+    if np.median(re) > 0.5 * np.median(lm):
         raise NetworkError(
-            f"fiber radius (median {np.median(r):.3g} um) is not small against the fiber length "
-            f"(median {np.median(lf):.3g} um): radii and coordinates are in um (nm given?)",
-            file=source, field="radius", value=float(np.median(r)))
-    thick = lf < r
+            f"fiber radius (median {np.median(re):.3g} um) is not small against the member length "
+            f"(median {np.median(lm):.3g} um, between junctions): radii and coordinates are in um (nm given?)",
+            file=source, field="radius", value=float(np.median(re)))
+    thick = lm < re
     if thick.any():
-        warnings.warn(f"{source or 'network'}: {int(thick.sum())} fibers are shorter than their radius "
-                      "(a beam model is only approximate there)", stacklevel=2)
+        count = len(np.unique(network.element_member[thick]))
+        warnings.warn(f"{source or 'network'}: {count} members (between junctions) are shorter than "
+                      "their radius (a beam model is only approximate there)", stacklevel=2)
     for name, nodes in network.groups.items():
         if len(nodes) and ((nodes < 0).any() or (nodes >= n).any()):
             raise NetworkError("vertex group refers to a node that does not exist", file=source,

@@ -148,6 +148,28 @@ class Discretisation:
         return cls(du, dr, q)
 
 
+def _warn_single_element_members(network, disc: Discretisation) -> None:  # noqa: ANN001
+    """Warn when most members of a network are a single linear element.
+
+    A P1-displacement element welded to junctions at both ends bends only through its end
+    rotations: on a network with one element per fiber the stress at 0-40 % strain is 790 %
+    off the converged value (docs/defaults.md, "elements per fiber").
+    """
+    label = network.element_member
+    count = np.bincount(label)
+    if disc.displacement_degree != 1 or len(count) < 10 or np.mean(count == 1) <= 0.5:
+        return
+    import warnings
+
+    from fenics_fibers.errors import LockingWarning
+
+    warnings.warn(f"{np.mean(count == 1):.0%} of the {len(count)} members (fibers between junctions) are one "
+                  f"{disc.name} element: such a network is far too stiff (measured: stress 790 % off at "
+                  "0-40 % strain against 8 elements per fiber; docs/defaults.md); use 2 or more elements per "
+                  "fiber (the paper's 2, or 4 for absolute stiffness) or a P2 displacement element",
+                  LockingWarning, stacklevel=3)
+
+
 class BeamSystem:
     """Beams on a network mesh: spaces, unknown, energy, residual and Jacobian forms.
 
@@ -181,6 +203,8 @@ class BeamSystem:
         self.rotation_update = rotation_update if model == "reissner" else "total"
         self._no_rebase = False
         self.disc = discretisation or Discretisation()
+        if model != "truss":
+            _warn_single_element_members(nm.network, self.disc)
         rotation_interpolation = check_rotation_interpolation(rotation_interpolation, self.disc)
         self.rotation_interpolation = rotation_interpolation if model == "reissner" else "vector"
         mesh = self.mesh
