@@ -159,3 +159,24 @@ def test_solve_echoes_its_input_in_meta_json(tmp_path):
         {"group": "root", "components": ["ux", "uy", "uz", "rx", "ry", "rz"], "value": "0.0"},
         {"group": "all", "components": ["uz", "rx", "ry"], "value": "0.0"}]
     assert meta["solver"]["rtol"] == 1e-10 and meta["rotation_interpolation"] == "vector"
+
+
+@pytest.mark.parametrize("check", [True, False])
+def test_scene_records_say_whether_they_are_stable(tmp_path, check):
+    """A clamped-free column under a dead axial load of 2 P_cr (Euler, K = 2): the straight
+    state is unstable. With the stability check every record of energies.csv has
+    negative_eigenvalues = 0 and the column has buckled out of the straight line; without it
+    the column stays straight and the records say -1 (not checked)."""
+    L, r, E = 10.0, 0.1, 10.0
+    write_msh(straight_beam(L, 16, r), tmp_path / "beam.msh")
+    P_cr = np.pi**2 * E * np.pi * r**4 / 4 / (2 * L) ** 2
+    scene = {"mesh": {"file": "beam.msh"}, "steps": {"values": [0.5, 2.0]},
+             "support": [{"group": "root", "components": ["all"]}],
+             "load": [{"group": "tip", "force": [f"-{P_cr!r}*t", "0.0", "0.0"]}],
+             "solver": {"check_stability": check}, "output": {"fields": False, "groups": ["tip"]}}
+    run_scene(parse_scene(scene, tmp_path / "s.toml"), tmp_path / "out")
+    rows = read_csv(tmp_path / "out" / "energies.csv")
+    assert [int(r["negative_eigenvalues"]) for r in rows] == ([0, 0] if check else [-1, -1])
+    tip = read_csv(tmp_path / "out" / "nodes.csv")[-1]
+    sideways = np.hypot(float(tip["uy"]), float(tip["uz"]))
+    assert (sideways > 0.1 * L) if check else (sideways < 1e-9 * L), sideways

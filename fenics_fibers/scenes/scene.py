@@ -296,8 +296,10 @@ def run_scene(scene: Scene, out_dir: str | os.PathLike, comm: Any = None) -> lis
     """Solve a scene through its load steps, writing results per step.
 
     Writes ``nodes.csv`` (load, group, node, ux..uz um, rx..rz rad), ``reactions.csv``
-    (load, group, Fx..Fz uN, Mx..Mz uN um), ``energies.csv``, ``steps.jsonl``,
-    ``meta.json`` and VTU fields with a PVD index.
+    (load, group, Fx..Fz uN, Mx..Mz uN um), ``energies.csv`` (energies in uN um, solver
+    counts and ``negative_eigenvalues`` of the constrained tangent at the step: 0 is a
+    stable equilibrium, -1 not checked), ``steps.jsonl``, ``meta.json`` and VTU fields with
+    a PVD index.
 
     Args:
         scene: The scene (structure, material, supports, loads, load steps).
@@ -367,7 +369,9 @@ def run_scene(scene: Scene, out_dir: str | os.PathLike, comm: Any = None) -> lis
                             "U_shear": e["shear"], "U_total": e["total"],
                             "load_potential": problem.external_work_potential(),
                             "steps": c["steps"], "newton_iterations": c["newton_iterations"],
-                            "fallbacks": c["fallbacks"], "converged": True})
+                            "fallbacks": c["fallbacks"], "converged": True,
+                            # the stability check of the record (-1: not checked, solver.check_stability = false)
+                            "negative_eigenvalues": cont.last_negative_eigenvalues})
         out.write_csv("nodes.csv", node_rows)
         if reaction_rows:
             out.write_csv("reactions.csv", reaction_rows)
