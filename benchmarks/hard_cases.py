@@ -59,9 +59,7 @@ from fenics_fibers.solver.arclength import ArcLength, ArcLengthOptions, limit_po
 from fenics_fibers.solver.continuation import Continuation, ContinuationOptions
 from fenics_fibers.solver.minimize import negative_eigenvalue_count
 from fenics_fibers.solver.newton import NewtonOptions
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from verify import postbuckling_angle, postbuckling_load  # noqa: E402  (the elastica references)
+from fenics_fibers.verification.cases import postbuckling_angle, postbuckling_load  # the elastica references
 
 __all__ = [
     "AXIS", "NORMAL", "BINORMAL", "LENGTH", "E", "NU", "P1P1", "P2P1", "ELASTICA_K10", "FRAME", "Section",

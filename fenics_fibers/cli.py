@@ -9,6 +9,7 @@ prints and writes.
 from __future__ import annotations
 
 import argparse
+import logging
 import json
 import sys
 import warnings
@@ -18,7 +19,7 @@ from typing import Any
 
 from fenics_fibers.errors import FibersError, InputError
 
-__all__ = ["main", "build_parser", "register", "add_force_option"]
+__all__ = ["main", "build_parser", "register", "add_force_option", "echo", "status", "log"]
 
 _COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = []
 
@@ -43,9 +44,38 @@ def _rank() -> int:
 
 
 def echo(*args: Any, **kwargs: Any) -> None:
-    """print() on rank 0 only."""
+    """print() on rank 0 only: a command's data (JSON, tables) on stdout."""
     if _rank() == 0:
         print(*args, **kwargs)
+
+
+#: The package's logger: status lines ("wrote ...", "done: ...") on stderr, at INFO
+#: (``-q``: warnings only; ``-v``: also DEBUG).
+log = logging.getLogger("fenics_fibers")
+
+
+def status(message: str) -> None:
+    """A status line on rank 0 (stderr, through :data:`log`; silenced by ``-q``)."""
+    if _rank() == 0:
+        log.info(message)
+
+
+class _StderrHandler(logging.StreamHandler):
+    """The handler :func:`main` installs (writes to the current ``sys.stderr``)."""
+
+    def emit(self, record: logging.LogRecord) -> None:  # noqa: D102
+        self.stream = sys.stderr  # follow redirections (pytest's capture, a caller's)
+        super().emit(record)
+
+
+def _configure_logging(verbose: int, quiet: bool) -> None:
+    """Level of the package logger from ``-v``/``-q``; one stderr handler, installed once."""
+    log.setLevel(logging.WARNING if quiet else logging.DEBUG if verbose else logging.INFO)
+    if not any(isinstance(h, _StderrHandler) for h in log.handlers):
+        handler = _StderrHandler()
+        handler.setFormatter(logging.Formatter("%(message)s"))
+        log.addHandler(handler)
+        log.propagate = False
 
 
 def _number_type(kind: type, ok: Callable[[Any], bool], requirement: str) -> Callable[[str], Any]:
@@ -149,7 +179,7 @@ def _network(args: argparse.Namespace) -> int:
             render_network(net, args.picture, field=net.fiber_length[net.element_fiber],
                            title="fiber length (um)")
     keys = ("nodes", "crosslinks", "fibers", "elements", "mean_z", "nop")
-    echo(f"wrote {out}: " + ", ".join(f"{k} {stats[k]:.4g}" if isinstance(stats[k], float) else f"{k} {stats[k]}"
+    status(f"wrote {out}: " + ", ".join(f"{k} {stats[k]:.4g}" if isinstance(stats[k], float) else f"{k} {stats[k]}"
                                       for k in keys)
          + f", fiber length {stats['fiber_length']['min']:.2f}-{stats['fiber_length']['max']:.2f} um "
          f"(mean {stats['fiber_length']['mean']:.2f})")
@@ -197,7 +227,7 @@ def _render(args: argparse.Namespace) -> int:
             render_network(net, args.output, field=net.fiber_length[net.element_fiber], title="fiber length (um)")
         else:
             render_network(net, args.output, field=args.field)
-    echo(f"wrote {args.output}")
+    status(f"wrote {args.output}")
     return 0
 
 
@@ -216,6 +246,10 @@ def build_parser() -> argparse.ArgumentParser:
     for add in _COMMANDS:
         add(sub)
     for p in sub.choices.values():
+        p.add_argument("-v", "--verbose", action="count", default=0,
+                       help="more messages on stderr (solver details)")
+        p.add_argument("-q", "--quiet", action="store_true",
+                       help="only warnings and errors on stderr (no status lines, no progress bar)")
         p.add_argument("--force-units", action="store_true",
                        help="accept lengths outside their plausible range in um (a warning instead of an "
                        "error; e.g. --diameter 300 meant as um)")
@@ -246,6 +280,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from fenics_fibers.units import set_force_units
 
     set_force_units(getattr(args, "force_units", False))
+    _configure_logging(getattr(args, "verbose", 0), getattr(args, "quiet", False))
     try:
         return int(args.func(args) or 0)
     except FibersError as exc:

@@ -125,3 +125,22 @@ def test_every_command_spells_its_output_option_the_same(command, capsys):
     with pytest.raises(SystemExit):
         main([command, "--help"])
     assert "-o, --out" in capsys.readouterr().out
+
+
+def test_status_lines_go_to_stderr_data_to_stdout_and_quiet_silences_them(tmp_path):
+    """stdout carries only data (the JSON of info), so it can be piped; status lines and the
+    progress bar are on stderr; -q leaves only warnings and errors."""
+    net = tmp_path / "net.msh"
+    res = run_cli("network", "--preset", "tiny", "-o", str(net))
+    assert res.returncode == 0 and res.stdout == "" and f"wrote {net}" in res.stderr, res
+    res = run_cli("network", "--preset", "tiny", "-o", str(tmp_path / "b.msh"), "-q")
+    assert res.returncode == 0 and res.stdout == "" and res.stderr == "", res
+    res = run_cli("info", str(net), "-q")
+    assert json.loads(res.stdout)["nodes"] > 0 and res.stderr == ""
+    res = run_cli("stretch", str(net), "--max-strain", "0.02", "--record-every", "0.01", "--probes", "0",
+                  "--no-fields", "--out", str(tmp_path / "s"))
+    assert res.returncode == 0 and res.stdout == "", res.stdout
+    assert "done: strain 0.020" in res.stderr and "stretch" in res.stderr
+    res = run_cli("stretch", str(net), "--max-strain", "0.02", "--record-every", "0.01", "--probes", "0",
+                  "--no-fields", "--out", str(tmp_path / "s2"), "-q")
+    assert res.returncode == 0 and res.stdout == "" and res.stderr == "", res

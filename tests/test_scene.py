@@ -13,6 +13,7 @@ import pytest
 
 from fenics_fibers.errors import SceneError
 from fenics_fibers.io.msh import write_msh
+from fenics_fibers._mpi import MPI
 from fenics_fibers.io.results import read_csv
 from fenics_fibers.network.shapes import straight_beam
 from fenics_fibers.scenes.expressions import compile_expression
@@ -180,3 +181,49 @@ def test_scene_records_say_whether_they_are_stable(tmp_path, check):
     tip = read_csv(tmp_path / "out" / "nodes.csv")[-1]
     sideways = np.hypot(float(tip["uy"]), float(tip["uz"]))
     assert (sideways > 0.1 * L) if check else (sideways < 1e-9 * L), sideways
+
+
+def test_scene_arc_length_follows_the_frame_through_its_limit_point(tmp_path):
+    """The two-bar beam frame of the hard cases as a scene file with [arclength]: the same
+    records as the Python ArcLength run (same options), the load up to the limit point, down
+    and up to the target; the records count one negative eigenvalue on the descending branch
+    and none before the limit point or after the load minimum."""
+    from conftest import load_benchmark
+
+    from fenics_fibers.network.shapes import polyline_structure
+
+    H = load_benchmark("hard_cases", "fenics_fibers_hard_cases")
+    a, h, r = H.FRAME["a"], H.FRAME["h"], H.FRAME["r"]
+    p0 = float(H.truss_limit(a, h, H.Section(r).EA)[0])
+    net = polyline_structure([[-a, 0, 0], [0, h, 0], [a, 0, 0]], [[0, 1], [1, 2]], 8, r,
+                             {"supports": [0, 2], "apex": [1]})
+    write_msh(net, tmp_path / "frame.msh")
+    scene = {"mesh": {"file": "frame.msh"}, "material": {"E": H.E, "nu": H.NU},
+             "support": [{"group": "supports", "components": ["ux", "uy", "uz", "rx", "ry"]}],
+             "load": [{"group": "apex", "force": ["0.0", f"-{p0!r}*t", "0.0"]}],
+             "arclength": {"initial_dlam": 0.05, "max_ds": 0.01 * h, "target_load": 1.2},
+             "output": {"fields": False, "groups": ["apex"]}}
+    run_scene(parse_scene(scene, tmp_path / "s.toml"), tmp_path / "out")
+    rows = read_csv(tmp_path / "out" / "energies.csv")
+    lam = np.array([float(x["load"]) for x in rows])
+    neg = np.array([int(x["negative_eigenvalues"]) for x in rows])
+    ref = H.frame_arclength(8, comm=MPI.COMM_SELF, target_load=1.2).extra["records"]
+    assert np.allclose(lam, [rc.lam for rc in ref if rc.kind != "start"][:len(lam)], rtol=1e-9, atol=1e-12)
+    assert len(lam) == len([rc for rc in ref if rc.kind != "start"])
+    imax = int(np.argmax(lam[lam < 1.19]))  # the limit point (1.179 P_truss at N = 8)
+    imin = imax + int(np.argmin(lam[imax:]))  # the load minimum after it
+    assert 1.15 < lam[imax] < 1.19 and lam[imin] < 0.5 * lam[imax] and lam[-1] == pytest.approx(1.2, abs=1e-12)
+    assert np.all(neg[:imax] == 0) and np.all(neg[imax + 2: imin - 1] == 1) and np.all(neg[imin + 2:] == 0), neg
+    meta = json.loads((tmp_path / "out" / "meta.json").read_text())
+    assert meta["arclength"]["stop_reason"] == "target_load"
+
+
+def test_scene_needs_steps_or_arclength_not_both(tmp_path):
+    scene = base_scene()
+    scene["arclength"] = {"target_load": 1.0}
+    with pytest.raises(SceneError, match="one of them"):
+        parse_scene(scene, tmp_path / "s.toml")
+    del scene["steps"]
+    scene["arclength"] = {"target_load": 1.0, "method": "newton"}
+    with pytest.raises(SceneError, match="arclength.method"):
+        parse_scene(scene, tmp_path / "s.toml")

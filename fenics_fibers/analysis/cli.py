@@ -13,7 +13,7 @@ from __future__ import annotations
 import argparse
 import math
 
-from fenics_fibers.cli import _rank, add_force_option, echo, register
+from fenics_fibers.cli import _rank, add_force_option, echo, register, status
 from fenics_fibers.errors import InputError
 
 __all__ = ["parse_number"]
@@ -93,9 +93,9 @@ def _microrheology(args: argparse.Namespace) -> int:
         res = run_microrheology(args.data, args.out, trap_stiffness=kappa, bead_radius=a, frequency=f,
                                 drift_degree=int(d), min_samples_per_period=spp, plot=not args.no_plot)
     names = ", ".join(p.name for p in res["files"].values())
-    echo(f"wrote {args.out}: {names} ({len(res['measurements'])} measurements)")
+    status(f"wrote {args.out}: {names} ({len(res['measurements'])} measurements)")
     if not res["beads"]:
-        echo("no direction column: fold changes and anisotropy need direction x/y and strain 0")
+        status("no direction column: fold changes and anisotropy need direction x/y and strain 0")
         return 0
     table = {(r["strain"], r["quantity"]): r for r in res["summary"] if r["level"] == "samples"}
     beads = {(r["strain"], r["quantity"]): r for r in res["summary"] if r["level"] == "beads"}

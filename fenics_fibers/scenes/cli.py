@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from fenics_fibers.cli import (add_force_option, add_radius_options, echo, nonzero, positive, radius_from_args,
-                               register)
+from fenics_fibers.cli import (add_force_option, add_radius_options, nonzero, positive, radius_from_args,
+                               register, status)
 from fenics_fibers.errors import InputError
 
 __all__: list[str] = []
@@ -76,10 +76,16 @@ class Progress:
 
         self.enabled = enabled and _rank() == 0
         if self.enabled:
-            from rich.progress import BarColumn, Progress as RichProgress, TextColumn, TimeElapsedColumn
+            from rich.console import Console
+            from rich.progress import (BarColumn, Progress as RichProgress, TextColumn, TimeElapsedColumn,
+                                       TimeRemainingColumn)
 
+            # on stderr: stdout stays for data; the remaining time assumes the present rate
+            # (snap cascades past ~30 % strain are slower than the smooth start)
             self._p = RichProgress(TextColumn("[bold]{task.description}"), BarColumn(),
-                                   TextColumn("{task.fields[info]}"), TimeElapsedColumn(), transient=False)
+                                   TextColumn("{task.fields[info]}"), TimeElapsedColumn(),
+                                   TextColumn("eta"), TimeRemainingColumn(), transient=False,
+                                   console=Console(stderr=True))
             self._task = self._p.add_task(label, total=total, info="")
 
     def __enter__(self) -> Progress:
@@ -161,7 +167,7 @@ def _stretch(args: argparse.Namespace) -> int:
     test = TensileTest(net, opts, source=args.network)
     try:
         with claim_output(args.out, resume=args.resume, force=args.force, inputs=[args.network]), \
-                Progress(abs(test.strains[-1]), "stretch", enabled=not args.no_progress) as bar:
+                Progress(abs(test.strains[-1]), "stretch", enabled=not (args.no_progress or args.quiet)) as bar:
             rows = test.run(args.out, resume=args.resume, checkpoint_every=args.checkpoint_every,
                             progress=lambda lam, c: bar.update(abs(lam), f"strain {lam:.4f}  steps {c['steps']}  "
                                                                f"newton {c['newton_iterations']}  "
@@ -172,7 +178,7 @@ def _stretch(args: argparse.Namespace) -> int:
 
     eps = critical_strain(rows)
     last = rows[-1]
-    echo(f"done: strain {last['strain']:.3f}, stress {last['stress_MPa']:.4g} MPa, modulus {last['modulus_MPa']:.4g} "
+    status(f"done: strain {last['strain']:.3f}, stress {last['stress_MPa']:.4g} MPa, modulus {last['modulus_MPa']:.4g} "
          f"MPa, Us/Ub {last['Us_over_Ub']:.3g}, eps_cr {'none' if eps is None else f'{eps:.4f}'}; "
          f"results in {args.out}")
     return 0
@@ -197,7 +203,7 @@ def _solve(args: argparse.Namespace) -> int:
     scene = load_scene(args.scene)
     with claim_output(args.out, force=args.force, inputs=[args.scene, scene.mesh]):
         rows = run_scene(scene, args.out)
-    echo(f"done: {len(rows)} steps, final energy {rows[-1]['U_total']:.6g} uN um; results in {args.out}")
+    status(f"done: {len(rows)} steps, final energy {rows[-1]['U_total']:.6g} uN um; results in {args.out}")
     return 0
 
 
@@ -210,7 +216,6 @@ def _study_command(sub: argparse._SubParsersAction) -> None:
                        "tables and figures.")
     p.add_argument("study", help="study file (.toml)")
     p.add_argument("-o", "--out", required=True, help="output folder")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
     add_force_option(p)
     p.add_argument("--no-figures", action="store_true", help="tables only")
     p.add_argument("--report-only", action="store_true",
@@ -249,7 +254,7 @@ def _study(args: argparse.Namespace) -> int:
             if plot_study is not None:
                 plot_study(args.out)
         for s in status:
-            echo(f"{s['run']}: {s['status']}")
+            status(f"{s['run']}: {s['status']}")
     return 0
 
 
@@ -264,7 +269,7 @@ def _plot(args: argparse.Namespace) -> int:
     from fenics_fibers.plotting.curves import plot_stretch
 
     files = plot_stretch(args.folder) if _is_root() else []
-    echo("wrote " + ", ".join(str(f) for f in files))
+    status("wrote " + ", ".join(str(f) for f in files))
     return 0
 
 

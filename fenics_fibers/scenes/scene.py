@@ -65,7 +65,11 @@ class Scene:
         model, element, rotation_update, rotation_interpolation: Beam model and
             discretisation (:class:`~fenics_fibers.physics.beam.BeamSystem`).
         supports, loads: Boundary conditions.
-        steps: Recorded values of the load parameter t (increasing from 0).
+        steps: Recorded values of the load parameter t (increasing from 0); empty when
+            ``arclength`` is given.
+        arclength: Options of arc-length continuation (keys of
+            :class:`~fenics_fibers.solver.arclength.ArcLengthOptions`), or None for load
+            control through ``steps``. Every converged arc-length step is a record.
         solver: Solver options (keys of NewtonOptions and ContinuationOptions, and the
             descent keys of :data:`~fenics_fibers.scenes.schema.DESCENT_KEYS`).
         fields: Write VTU fields per step.
@@ -86,6 +90,7 @@ class Scene:
     rotation_update: str = "auto"
     rotation_interpolation: str | None = None
     solver: dict[str, Any] = field(default_factory=dict)
+    arclength: dict[str, Any] | None = None
     fields: bool = True
     groups: list[str] | None = None
     source: str | None = None
@@ -96,6 +101,56 @@ _SOLVER_KEYS = option_types([
     "rtol", "atol", "max_iterations", "line_search", "max_rotation_step", "max_displacement_step",
     "lag_jacobian", "linear_solver", "initial_step", "min_step", "max_step", "fallback", "predictor",
     "check_stability", "rescue", *DESCENT_KEYS])
+
+
+def _arclength_keys() -> dict[str, type]:
+    """Scene-file types of the :class:`~fenics_fibers.solver.arclength.ArcLengthOptions` fields."""
+    from dataclasses import fields as dc_fields
+
+    from fenics_fibers.solver.arclength import ArcLengthOptions
+
+    ints = {"easy_iterations", "max_cuts", "max_iterations", "max_steps"}
+    out: dict[str, type] = {}
+    for f in dc_fields(ArcLengthOptions):
+        d = f.default
+        out[f.name] = int if f.name in ints else bool if isinstance(d, bool) else str if isinstance(d, str) else float
+    return out
+
+
+#: The keys of a scene's ``[arclength]`` table and their types.
+_ARCLENGTH_KEYS = _arclength_keys()
+
+
+def parse_arclength(table: dict[str, Any], file: object = None) -> dict[str, Any]:
+    """The options of a checked ``[arclength]`` table, validated by building them.
+
+    Args:
+        table: The table (keys and types already checked).
+        file: The file named in the messages.
+
+    Returns:
+        The table as given.
+
+    Raises:
+        SceneError: A value :class:`~fenics_fibers.solver.arclength.ArcLengthOptions`
+            refuses, or no stop criterion (``target_load``, ``max_arc_length``; ``max_steps``
+            alone is allowed).
+    """
+    from fenics_fibers.errors import InputError
+    from fenics_fibers.solver.arclength import ArcLengthOptions
+
+    for k, v in table.items():
+        if isinstance(v, float) and not np.isfinite(v):
+            raise SceneError("expected a finite number", file=file, field=f"arclength.{k}", value=v)
+    try:
+        ArcLengthOptions(**table)
+    except InputError as exc:
+        raise SceneError(exc.message, file=file, field=f"arclength.{exc.field}", value=exc.value) from None
+    except TypeError as exc:  # a value of the right TOML type the dataclass cannot take
+        raise SceneError(str(exc), file=file, field="arclength") from None
+    if "max_steps" in table:
+        check_count(table["max_steps"], "load steps", file=file, field="arclength.max_steps")
+    return dict(table)
 
 
 def parse_steps(steps_t: dict[str, Any], file: object = None) -> list[float]:
@@ -161,8 +216,11 @@ def parse_scene(data: dict[str, Any], source: str | os.PathLike | None = None) -
     base = Path(source).parent if source is not None else Path(".")
     ck = Checker(file)
     ck.table(data, "", {"mesh": dict, "material": dict, "section": list, "model": dict, "support": list,
-                        "load": list, "steps": dict, "solver": dict, "output": dict},
-             required=("mesh", "steps"))
+                        "load": list, "steps": dict, "arclength": dict, "solver": dict, "output": dict},
+             required=("mesh",))
+    if ("steps" in data) == ("arclength" in data):
+        raise SceneError("give [steps] (load control) or [arclength] (path following), one of them", file=file,
+                         field="arclength" if "steps" in data else "steps")
     mesh = ck.table(data["mesh"], "mesh", {"file": str, "radius": float, "diameter": float}, required=("file",))
     if "radius" in mesh and "diameter" in mesh:
         raise SceneError("give radius or diameter, not both", file=file, field="mesh.diameter")
@@ -238,19 +296,28 @@ def parse_scene(data: dict[str, Any], source: str | os.PathLike | None = None) -
                 raise SceneError("expected 3 components", file=file, field=f"{where}.{key}", value=v)
             vecs.append([compile_expression(c, f"{where}.{key}[{j}]", file) for j, c in enumerate(v)])
         loads.append(LoadSpec(ld["group"], vecs[0], vecs[1]))
-    steps = parse_steps(ck.table(data["steps"], "steps", {"values": list, "end": float, "count": int}), file)
+    arclength = None
+    if "arclength" in data:
+        arclength = parse_arclength(ck.table(data["arclength"], "arclength", _ARCLENGTH_KEYS), file)
+        steps: list[float] = []
+        # the path may go anywhere up to the target (or the load the first steps suggest)
+        reach = abs(arclength.get("target_load") or 1.0)
+        probe_loads = visited_loads([reach * k / 8 for k in range(1, 9)])
+    else:
+        steps = parse_steps(ck.table(data["steps"], "steps", {"values": list, "end": float, "count": int}), file)
+        probe_loads = visited_loads(steps)
     # every expression at every load value the run will visit, before any work starts
     check_expressions([s.value for s in supports] + [f for ld in loads for f in ld.force + ld.moment],
-                      visited_loads(steps))
+                      probe_loads)
     solver = ck.table(data.get("solver", {}), "solver", _SOLVER_KEYS)
-    solver_from_table(solver, file, span=max(abs(v) for v in steps))  # checked now, not at the first snap
+    solver_from_table(solver, file, span=max(abs(v) for v in steps) if steps else None)  # now, not at the first snap
     out = ck.table(data.get("output", {}), "output", {"fields": bool, "groups": list})
     mesh_path = Path(mesh["file"])
     if not mesh_path.is_absolute():
         mesh_path = base / mesh_path
     return Scene(mesh=mesh_path, steps=steps, supports=supports, loads=loads, radius=radius, sections=sections,
                  E=E, nu=nu, model=name, element=element, rotation_update=rot, rotation_interpolation=interp,
-                 solver=dict(solver),
+                 solver=dict(solver), arclength=arclength,
                  fields=out.get("fields", True), groups=out.get("groups"), source=file)
 
 
@@ -340,7 +407,14 @@ def run_scene(scene: Scene, out_dir: str | os.PathLike, comm: Any = None) -> lis
     problem = StaticProblem(system, constraints, loads)
     newton, cont_opts, descent = solver_from_table(scene.solver, scene.source)
     out = ResultFolder(out_dir, comm)
-    cont = Continuation(problem, newton, cont_opts, descent=descent, log_file=out.file("steps.jsonl"))
+    path = None
+    if scene.arclength is not None:
+        from fenics_fibers.solver.arclength import ArcLength, ArcLengthOptions
+
+        path = ArcLength(problem, ArcLengthOptions(**scene.arclength), log_file=out.file("steps.jsonl"))
+        cont = path
+    else:
+        cont = Continuation(problem, newton, cont_opts, descent=descent, log_file=out.file("steps.jsonl"))
     if out.root and out.file("steps.jsonl").exists():
         out.file("steps.jsonl").unlink()
     node_rows: list[dict] = []
@@ -365,13 +439,19 @@ def run_scene(scene: Scene, out_dir: str | os.PathLike, comm: Any = None) -> lis
                                   "My": r[4], "Mz": r[5]})
         e = system.energies()
         c = cont.counters
-        energy_rows.append({"load": t, "U_stretch": e["stretch"], "U_bend": e["bending"], "U_torsion": e["torsion"],
-                            "U_shear": e["shear"], "U_total": e["total"],
+        if path is None:  # load control: the stability check of the record (-1: check_stability = false)
+            neg, extra = cont.last_negative_eigenvalues, {}
+        else:  # arc length follows unstable branches too: count at every record
+            from fenics_fibers.solver.minimize import negative_eigenvalue_count
+
+            rec = path.records[-1]
+            neg = negative_eigenvalue_count(problem)
+            extra = {"arc_length": rec.arc_length, "dlam": rec.dlam}
+        energy_rows.append({"load": t, **extra, "U_stretch": e["stretch"], "U_bend": e["bending"],
+                            "U_torsion": e["torsion"], "U_shear": e["shear"], "U_total": e["total"],
                             "load_potential": problem.external_work_potential(),
-                            "steps": c["steps"], "newton_iterations": c["newton_iterations"],
-                            "fallbacks": c["fallbacks"], "converged": True,
-                            # the stability check of the record (-1: not checked, solver.check_stability = false)
-                            "negative_eigenvalues": cont.last_negative_eigenvalues})
+                            "steps": c["steps"], "newton_iterations": c.get("newton_iterations", c.get("iterations", 0)),
+                            "fallbacks": c.get("fallbacks", 0), "converged": True, "negative_eigenvalues": neg})
         out.write_csv("nodes.csv", node_rows)
         if reaction_rows:
             out.write_csv("reactions.csv", reaction_rows)
@@ -395,7 +475,7 @@ def run_scene(scene: Scene, out_dir: str | os.PathLike, comm: Any = None) -> lis
                          for sp in scene.supports],
             "loads": [{"group": ld.group, "force": [_text(c) for c in ld.force],
                        "moment": [_text(c) for c in ld.moment]} for ld in scene.loads],
-            "solver": dict(scene.solver), "steps": scene.steps,
+            "solver": dict(scene.solver), "steps": scene.steps, "arclength": scene.arclength,
             # the input itself, as Abaqus echoes its input file
             "scene_text": Path(scene.source).read_text() if scene.source and Path(scene.source).is_file() else None,
             "versions": package_versions(), "ranks": comm.size}
@@ -407,8 +487,21 @@ def run_scene(scene: Scene, out_dir: str | os.PathLike, comm: Any = None) -> lis
     def accepted(lam: float) -> None:
         last_good[0] = snapshot(problem)
 
+    def each_arc_step(rec) -> bool:  # noqa: ANN001
+        accepted(rec.lam)
+        record(rec.lam)
+        return False
+
     try:
-        cont.run(scene.steps, on_record=record, on_step=accepted)
+        if path is None:
+            cont.run(scene.steps, on_record=record, on_step=accepted)
+        else:
+            path.run(stop=each_arc_step)
+            last = path.records[-1] if path.records else None
+            # a landing on target_load (or the first point past it) ends the run without a callback
+            if last is not None and last.kind != "start" and (not energy_rows or energy_rows[-1]["load"] != last.lam):
+                accepted(last.lam)
+                record(last.lam)
     except FibersError as exc:
         # an expression failing mid-solve can leave a predicted, unconverged state behind
         restore(problem, last_good[0])
@@ -416,8 +509,11 @@ def run_scene(scene: Scene, out_dir: str | os.PathLike, comm: Any = None) -> lis
         raise
     from fenics_fibers.io.results import rank_agreement
 
-    out.write_json("meta.json", {**meta, "status": "complete", "counters": cont.counters,
-                                 "snaps": [s.__dict__ for s in cont.snaps],
-                                 "rank_agreement": rank_agreement(min((s.lam_to for s in cont.snaps), default=None),
-                                                                  "load parameter t")})
+    snaps = getattr(cont, "snaps", [])
+    done = {"counters": cont.counters, "snaps": [s.__dict__ for s in snaps],
+            "rank_agreement": rank_agreement(min((s.lam_to for s in snaps), default=None), "load parameter t")}
+    if path is not None:
+        done["arclength"] = {"options": dict(scene.arclength), "stop_reason": path.stop_reason}
+        path.close()
+    out.write_json("meta.json", {**meta, "status": "complete", **done})
     return energy_rows

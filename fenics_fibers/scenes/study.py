@@ -33,6 +33,7 @@ Example (the paper's grid, see ``benchmarks/study_paper.toml``)::
 
 from __future__ import annotations
 
+import logging
 import os
 import time
 from dataclasses import dataclass, field
@@ -367,9 +368,9 @@ def run_study(study: Study, out_dir: str | os.PathLike, comm: Any = None, quiet:
     members = group.allgather(comm.rank)  # this group's ranks, as the split made it
     label = f"rank {comm.rank}" if len(members) == 1 else "ranks " + ",".join(map(str, members))
 
-    def log(msg: str) -> None:
+    def log(msg: str) -> None:  # every group's first rank reports (stderr, the package logger)
         if not quiet and group.rank == 0:
-            print(f"[{label}] {msg}", flush=True)
+            logging.getLogger("fenics_fibers").info(f"[{label}] {msg}")
 
     status = [{"run": r.name, "status": "complete (skipped)", "time": 0.0}
               for r, d in zip(runs, done) if d and comm.rank == 0]

@@ -25,6 +25,7 @@ steps in between:
 from __future__ import annotations
 
 import json
+import logging
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass, field, replace
@@ -38,6 +39,8 @@ from fenics_fibers.solver.minimize import DescentOptions, energy_descent
 from fenics_fibers.solver.newton import NewtonOptions, NewtonSolver
 from fenics_fibers.solver.state import restore, snapshot
 from fenics_fibers.solver.tangent import Tangent
+
+_log = logging.getLogger("fenics_fibers.solver")
 
 __all__ = ["ContinuationOptions", "Continuation", "StepRecord", "SnapEvent"]
 
@@ -194,9 +197,13 @@ class Continuation:
     # --------------------------------------------------------------- logging
     def _record(self, rec: StepRecord) -> None:
         self.log.append(rec)
-        if self.log_file is not None and self.problem.comm.rank == 0:
-            with open(self.log_file, "a") as fh:
-                fh.write(json.dumps(asdict(rec)) + "\n")
+        if self.problem.comm.rank == 0:
+            _log.debug(f"step {rec.step}: {rec.lam_from:.6g} -> {rec.lam_to:.6g} {rec.method} "
+                       f"{'converged' if rec.converged else 'failed'} in {rec.iterations} iterations, "
+                       f"{rec.factorizations} factorisations, {rec.time:.2f} s ({rec.reason})")
+            if self.log_file is not None:
+                with open(self.log_file, "a") as fh:
+                    fh.write(json.dumps(asdict(rec)) + "\n")
 
     # ------------------------------------------------------------------- core
     def set_rate(self, rate: np.ndarray | None) -> None:
