@@ -346,8 +346,8 @@ def test_cli_end_to_end(tmp_path, capsys):
     out = tmp_path / "out"
     assert main(["microrheology", str(data), "--trap-stiffness", str(KAPPA), "--bead-radius", str(RADIUS),
                  "--frequency", str(FREQ), "--out", str(out)]) == 0
-    printed = capsys.readouterr().out
-    assert "wrote" in printed and "20.0%" in printed
+    printed = capsys.readouterr()
+    assert "wrote" in printed.err and "20.0%" in printed.out  # status on stderr, the table on stdout
     meas = read_csv(out / "measurements.csv")
     assert list(meas[0]) == list(MEASUREMENT_COLUMNS) and len(meas) == 2 * 3 * 2 * 3
     for r in meas:

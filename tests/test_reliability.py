@@ -708,7 +708,8 @@ def test_problem_size_estimate():
 # ------------------------------------------------------------- 3. solver options as a whole
 @pytest.mark.parametrize("solver,key,needle", [
     ("initial_step = -0.1", "solver.initial_step", "> 0"),    # was: walked the load to t = -44 for ever
-    ("max_iterations = 0", "solver.max_iterations", ">= 1"),  # was: never ended
+    ("max_iterations = 0", "solver.max_iterations", ">= 4"),  # was: never ended
+    ("max_iterations = 1", "solver.max_iterations", ">= 4"),  # was: a 1e5-step crawl of descents
     ('line_search = "wolfe"', "solver.line_search", "basic"),  # was: a PETSc traceback
     ('linear_solver = "umfpack"', "solver.linear_solver", "mumps"),  # was: exit 3, a convergence failure
     ("rtol = -1e-8", "solver.rtol", ">= 1e-14"),

@@ -2,12 +2,15 @@
 are generated from the option definitions (fenics_fibers.solver.options, the steps and
 length rules), each with valid, out-of-range, non-finite and wrongly typed values. Every
 run must either succeed or end with exit status 2 or 3 and one error line, within a time
-bound; no other exception may escape. Runs in this process (``fenics_fibers.cli.main``)."""
+bound; no other exception may escape. Runs in this process (``fenics_fibers.cli.main``). The draws are derandomised (the same
+examples on every run, so CI is reproducible); to explore, set ``FUZZ_EXPLORE=1`` (random
+draws, a new set each run)."""
 
 from __future__ import annotations
 
 import json
 import math
+import os
 import signal
 import time
 from pathlib import Path
@@ -25,6 +28,7 @@ from fenics_fibers.network.shapes import straight_beam  # noqa: E402
 from fenics_fibers.solver.options import SOLVER_OPTIONS  # noqa: E402
 
 TIME_BOUND = 60.0  # s per generated run
+DERANDOMIZE = not os.environ.get("FUZZ_EXPLORE")  # the same draws on every run unless exploring
 
 
 def toml_value(v) -> str:  # noqa: ANN001
@@ -146,7 +150,7 @@ def scenes(draw):  # noqa: ANN001, ANN201
     return solver, steps, force, radius
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=list(HealthCheck))
+@settings(max_examples=60, deadline=None, suppress_health_check=list(HealthCheck), derandomize=DERANDOMIZE)
 @given(case=scenes())
 def test_fuzz_scene_files(tmp_path_factory, beam, capsys, case):
     solver, steps, force, radius = case
@@ -170,7 +174,7 @@ def tiny(tmp_path_factory):
                      d / "net.msh")
 
 
-@settings(max_examples=30, deadline=None, suppress_health_check=list(HealthCheck))
+@settings(max_examples=30, deadline=None, suppress_health_check=list(HealthCheck), derandomize=DERANDOMIZE)
 @given(opts=st.fixed_dictionaries({}, optional={
     "--rtol": st.sampled_from(["1e-10", "10", "-1", "nan", "1e-20", "abc"]),
     "--record-every": st.sampled_from(["0.01", "1e-9", "-1", "x", "0.02"]),
@@ -210,7 +214,7 @@ study_values = {
 }
 
 
-@settings(max_examples=80, deadline=None, suppress_health_check=list(HealthCheck))
+@settings(max_examples=80, deadline=None, suppress_health_check=list(HealthCheck), derandomize=DERANDOMIZE)
 @given(study=st.fixed_dictionaries({}, optional=study_values),
        solver=st.fixed_dictionaries({}, optional={k: values_for(k)
                                                   for k in ("rtol", "initial_step", "min_step", "descent")}),

@@ -9,10 +9,7 @@ are those of that energy.
 
 from __future__ import annotations
 
-import importlib.util
 import math
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -28,11 +25,8 @@ import dolfinx.fem  # noqa: E402
 import dolfinx.fem.petsc as fp  # noqa: E402
 import dolfinx.la  # noqa: E402
 
-_PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "verify.py"
-_spec = importlib.util.spec_from_file_location("fenics_fibers_verify_rot", _PATH)
-V = importlib.util.module_from_spec(_spec)
-sys.modules[_spec.name] = V
-_spec.loader.exec_module(V)
+from fenics_fibers.verification import cases as V  # noqa: E402  (the roll-up case and its reference)
+from fenics_fibers.verification.table import DISCS  # noqa: E402
 
 
 def _network():
@@ -141,7 +135,7 @@ def test_relative_derivatives_match_the_energy(spread):
 def test_relative_rollup_closes_the_circle():
     """The end-moment roll-up (one turn, rotations rebased past 1 rad): the circle closes
     and the energy is the exact M^2 L / (2 EI), as for the vector form."""
-    out = V.rollup(20, V.DISCS["P1P1-q1"], rotation_update="auto", comm=MPI.COMM_SELF,
+    out = V.rollup(20, DISCS["P1P1-q1"], rotation_update="auto", comm=MPI.COMM_SELF,
                    rotation_interpolation="relative")
     assert out["closure"][1] < 1e-8
     assert abs(out["tip_angle_end"] - 2 * math.pi) < 1e-8

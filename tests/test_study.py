@@ -106,7 +106,7 @@ def test_report_only_tables_the_completed_runs_and_runs_nothing(tmp_path, capsys
     assert main(["study", str(part), "--out", str(out), "--quiet", "--no-figures"]) == 0
     capsys.readouterr()
     assert main(["study", str(full), "--out", str(out), "--report-only", "--no-figures"]) == 0
-    text = capsys.readouterr().out
+    text = capsys.readouterr().err  # the status lines (stderr)
     assert "z3.7_d0.3_s1: not complete" in text and "z3.7_d0.2_s1: complete" in text
     assert not (out / "runs" / "z3.7_d0.3_s1").exists()  # nothing was run
     assert {r["run"] for r in read_csv(out / "summary" / "global.csv")} == {"z3.7_d0.2_s1"}

@@ -231,20 +231,20 @@ def _study(args: argparse.Namespace) -> int:
     if args.report_only:
         from fenics_fibers.analysis.study import collect_runs, summarize_study
 
-        status = []
+        outcome = []
         if not (Path(args.out) / "runs").is_dir():
             raise InputError("no runs in this output folder (run the study first)", file=args.out,
                              field="--report-only")
         if _is_root():
             summarize_study(study, args.out)
             done = {r["run"] for r in collect_runs(study, Path(args.out))}
-            status = [{"run": r.name, "status": "complete" if r.name in done else "not complete (left out)"}
+            outcome = [{"run": r.name, "status": "complete" if r.name in done else "not complete (left out)"}
                       for r in study.runs()]
     else:
         from fenics_fibers.io.outdir import claim_output
 
         with claim_output(args.out, force=args.force, study=True, inputs=[args.study]):
-            status = run_study(study, args.out, quiet=args.quiet)
+            outcome = run_study(study, args.out, quiet=args.quiet)
     if _is_root():
         if not args.no_figures:
             try:
@@ -253,7 +253,7 @@ def _study(args: argparse.Namespace) -> int:
                 plot_study = None
             if plot_study is not None:
                 plot_study(args.out)
-        for s in status:
+        for s in outcome:
             status(f"{s['run']}: {s['status']}")
     return 0
 

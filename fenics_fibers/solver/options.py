@@ -56,7 +56,10 @@ SOLVER_OPTIONS: dict[str, OptionSpec] = {
                        why="a residual tolerance looser than 1e-3 of the largest reaction changes the "
                        "results (--rtol 10 moved the stress by 9 %); tighter than 1e-14 is below round-off"),
     "atol": OptionSpec("newton", "atol", float, 0.0, 1e-6, why="an absolute floor, as a fraction of EA"),
-    "max_iterations": OptionSpec("newton", "max_iterations", int, 1, 1000),
+    "max_iterations": OptionSpec("newton", "max_iterations", int, 4, 1000,
+                                 why="Newton iterations per step; a smooth step takes 3 from the predictor, and "
+                                 "with fewer every step fails over to an energy descent at the smallest step: "
+                                 "a 4-element beam then crawls to t = 1 in 1e5 steps"),
     "line_search": OptionSpec("newton", "line_search", str, choices=("basic", "l2", "cp", "bt")),
     "max_rotation_step": OptionSpec("newton", "max_rotation_step", float, 1e-3, math.pi, optional=True,
                                     why="rad per Newton iteration; below 1e-3 Newton cannot cover a rotation of "

@@ -98,12 +98,13 @@ class Section:
 
 # ---------------------------------------------------------------------------- plumbing
 def build(N: int, r: float, disc: Discretisation, model: str = "reissner", comm=MPI.COMM_WORLD,  # noqa: ANN001
-          direction=AXIS, rotation_update: str = "total", length: float = LENGTH):  # noqa: ANN001
+          direction=AXIS, rotation_update: str = "total", length: float = LENGTH,  # noqa: ANN001
+          rotation_interpolation: str | None = None):
     """A straight beam of N elements and its :class:`BeamSystem` (E = 10 MPa, nu = 0.3)."""
     net = straight_beam(length, N, r, direction)
     nm = create_network_mesh(net, comm)
     system = BeamSystem(nm, model=model, material=Material(E=10.0, nu=0.3), discretisation=disc,
-                        rotation_update=rotation_update)
+                        rotation_update=rotation_update, rotation_interpolation=rotation_interpolation)
     return net, system
 
 

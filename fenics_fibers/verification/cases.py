@@ -103,7 +103,8 @@ def rollup_exact(f: float, length: float = LENGTH) -> np.ndarray:
 
 
 def rollup(N: int, disc: Discretisation, turns: int = 1, rotation_update: str = "total", r: float = 0.1,
-           comm=MPI.COMM_WORLD, steps_per_turn: int = 20, fractions=(0.25, 0.5, 0.75)) -> dict:  # noqa: ANN001
+           comm=MPI.COMM_WORLD, steps_per_turn: int = 20, fractions=(0.25, 0.5, 0.75),  # noqa: ANN001
+           rotation_interpolation: str | None = None) -> dict:
     """Clamped beam under an end moment f * 2 pi EI / L about the binormal, f up to ``turns``.
 
     Returns:
@@ -112,7 +113,8 @@ def rollup(N: int, disc: Discretisation, turns: int = 1, rotation_update: str = 
     """
     sec = Section(r)
     M0 = 2 * math.pi * sec.EI / LENGTH
-    net, system = build(N, r, disc, comm=comm, rotation_update=rotation_update)
+    net, system = build(N, r, disc, comm=comm, rotation_update=rotation_update,
+                        rotation_interpolation=rotation_interpolation)
     problem = StaticProblem(system, [Constraint("root", range(6))],
                             [NodalLoad("tip", moment=lambda lam: lam * M0 * BINORMAL)])
     targets = sorted(set([*fractions] + [t + 0.5 for t in range(1, turns)] + list(range(1, turns + 1))))
