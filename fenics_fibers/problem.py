@@ -25,7 +25,7 @@ A :class:`StaticProblem` knows nothing about how it is solved: the solvers in
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
@@ -38,7 +38,7 @@ import dolfinx.fem as fem  # noqa: E402
 import dolfinx.fem.petsc as fem_petsc  # noqa: E402
 from petsc4py import PETSc  # noqa: E402
 
-__all__ = ["COMPONENTS", "Constraint", "NodalLoad", "StaticProblem", "component_index"]
+__all__ = ["COMPONENTS", "Constraint", "DofLayout", "NodalLoad", "StaticProblem", "component_index"]
 
 #: Names of the six nodal components.
 COMPONENTS = ("ux", "uy", "uz", "rx", "ry", "rz")
@@ -113,6 +113,90 @@ class _BC:
     component: int
     dofs: npt.NDArray[np.int32]  # local dofs (owned and ghost)
     owned_dofs: npt.NDArray[np.int32]
+
+
+@dataclass(frozen=True)
+class DofLayout:
+    """Where a problem's unknowns sit, in the terms a solver needs: nodes, their six dofs and
+    their neighbours (no beams, no network).
+
+    Args:
+        comm: The MPI communicator.
+        num_nodes: Nodes of the structure (global numbering, the same on every rank).
+        owned_node: Global node index of every vertex this rank owns (nv,).
+        node_dofs: Local dofs ``ux uy uz rx ry rz`` of every owned vertex (nv, 6).
+        has_rotations: Whether the rotation dofs are unknowns of the model (not for trusses).
+        coordinates: Reference coordinates of the owned vertices about the structure's
+            centre (nv, 3), um.
+        edges: Node pairs of every element, global numbering (M, 2).
+    """
+
+    comm: object
+    num_nodes: int
+    owned_node: npt.NDArray[np.int64]
+    node_dofs: npt.NDArray[np.int32]
+    has_rotations: bool
+    coordinates: npt.NDArray[np.float64]
+    edges: npt.NDArray[np.int64]
+
+    @property
+    def displacement_dofs(self) -> npt.NDArray[np.int32]:
+        """Local displacement dofs of the owned vertices (nv, 3)."""
+        return self.node_dofs[:, :3]
+
+    @property
+    def rotation_dofs(self) -> npt.NDArray[np.int32] | None:
+        """Local rotation dofs of the owned vertices (nv, 3), or None without rotations."""
+        return self.node_dofs[:, 3:] if self.has_rotations else None
+
+    def largest_nodal(self, values: npt.ArrayLike, part: str) -> float:
+        """Largest nodal norm of the ``"displacement"`` (um) or ``"rotation"`` (rad) part of a
+        vector of local dof values, over all ranks (0 for rotations of a truss)."""
+        dofs = self.displacement_dofs if part == "displacement" else self.rotation_dofs
+        arr = np.asarray(values)
+        local = float(np.max(np.linalg.norm(arr[dofs], axis=1))) if dofs is not None and len(dofs) else 0.0
+        return self.comm.allreduce(local, op=MPI.MAX)
+
+    def per_node(self, values: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        """A value per owned vertex (nv,) as a value per node of the structure
+        (num_nodes,), the same on every rank (element-wise maximum over the ranks)."""
+        r = np.zeros(self.num_nodes)
+        r[self.owned_node] = values
+        out = np.empty_like(r)
+        self.comm.Allreduce(r, out, op=MPI.MAX)  # element-wise (the pickle-based allreduce is not)
+        return out
+
+    def perturbation(self, size: float, seed: int, num_local_dofs: int) -> npt.NDArray[np.float64]:
+        """A deterministic, rank-independent displacement of every node by ``size`` (um) in a
+        random direction, as local dof values (rotations zero)."""
+        rng = np.random.default_rng(seed)
+        per_node = rng.standard_normal((self.num_nodes, 3))
+        per_node /= np.linalg.norm(per_node, axis=1, keepdims=True)
+        out = np.zeros(num_local_dofs)
+        out[self.displacement_dofs.ravel()] = size * per_node[self.owned_node].ravel()
+        return out
+
+    def neighbourhood(self, seeds: npt.ArrayLike, hops: int) -> npt.NDArray[np.bool_]:
+        """Nodes within ``hops`` elements of the ``seeds`` (boolean, num_nodes)."""
+        from scipy.sparse import coo_matrix, identity
+
+        e = self.edges
+        adj = coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
+                         shape=(self.num_nodes,) * 2).tocsr() + identity(self.num_nodes, format="csr")
+        region = np.asarray(seeds, dtype=float)
+        for _ in range(hops):
+            region = adj @ region
+        return region > 0
+
+    @classmethod
+    def of(cls, system: BeamSystem) -> DofLayout:
+        """The layout of a beam system."""
+        nm = system.nm
+        nv = nm.num_owned_vertices
+        net = nm.network
+        owned = np.asarray(nm.vertex_node[:nv], dtype=np.int64)
+        return cls(nm.comm, int(net.num_nodes), owned, system.vertex_dofs[:nv], bool(system.has_rotations),
+                   net.nodes[owned] - net.box.mean(axis=0), np.asarray(net.elements, dtype=np.int64))
 
 
 class StaticProblem:
@@ -192,6 +276,8 @@ class StaticProblem:
         # scale of forces and moments for convergence tests: uN and uN um
         st = system.section_values
         self.length_scale = float(np.median(net.element_length))
+        #: Where the unknowns sit (what the solvers use instead of the network).
+        self.layout = DofLayout.of(system)
         self.force_scale = float(np.max(st.EA))
         self.hold_current()  # also sets the load to 0
 

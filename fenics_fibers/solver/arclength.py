@@ -284,8 +284,7 @@ class ArcLength:
         darr[p.free_moment] = self.rotation_length**2 / max(n_free, 1)
         self.D.array_w[:] = darr
         # --- rotation dofs of owned vertices (for the rotation limits)
-        nv = s.nm.num_owned_vertices
-        self._rot_dofs = s.vertex_dofs[:nv, 3:] if s.has_rotations else None
+        self._rot_dofs = p.layout.rotation_dofs
         # --- work vectors and the direct solver
         self.x_n = p.x.duplicate()
         self.dx = p.x.duplicate()

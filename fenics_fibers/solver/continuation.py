@@ -285,41 +285,25 @@ class Continuation:
         return res.converged
 
     def _node_residual(self) -> np.ndarray:
-        """Scaled residual per network node at the current iterate (on every rank)."""
-        from fenics_fibers._mpi import MPI
-
+        """Scaled residual per node of the structure at the current iterate (on every rank)."""
         p = self.problem
         s = p.system
         arr = p.b.array_r
         tf, tm = self.solver.tolerances()
-        nv = s.nm.num_owned_vertices
-        vd = s.vertex_dofs[:nv]
+        vd = p.layout.node_dofs
         n = s.num_owned_dofs
-        r = np.zeros(s.nm.network.num_nodes)
         free = ~p.constrained
         f = np.where(free[vd[:, :3]], np.abs(arr[vd[:, :3]]), 0.0).max(axis=1) / tf
         m = np.where(free[vd[:, 3:]], np.abs(arr[vd[:, 3:]]), 0.0).max(axis=1) / tm if n else 0.0
-        r[s.nm.vertex_node[:nv]] = np.maximum(f, m)
-        out = np.empty_like(r)
-        p.comm.Allreduce(r, out, op=MPI.MAX)  # element-wise (the pickle-based allreduce is not)
-        return out
+        return p.layout.per_node(np.maximum(f, m))
 
     def _local_region(self, residual: np.ndarray) -> np.ndarray | None:
         """Nodes of the out-of-equilibrium region (network numbering), or None if not local."""
-        from scipy.sparse import coo_matrix, identity
-
-        net = self.problem.system.nm.network
+        layout = self.problem.layout
         if not np.isfinite(residual).all() or residual.max() <= 0:
             return None
-        seeds = residual >= 0.1 * residual.max()
-        e = net.elements
-        adj = coo_matrix((np.ones(2 * len(e)), (np.r_[e[:, 0], e[:, 1]], np.r_[e[:, 1], e[:, 0]])),
-                         shape=(net.num_nodes,) * 2).tocsr() + identity(net.num_nodes, format="csr")
-        region = seeds.astype(float)
-        for _ in range(self.options.local_hops):
-            region = adj @ region
-        inside = region > 0
-        if inside.sum() > self.options.local_fraction * net.num_nodes:
+        inside = layout.neighbourhood(residual >= 0.1 * residual.max(), self.options.local_hops)
+        if inside.sum() > self.options.local_fraction * layout.num_nodes:
             return None
         return np.nonzero(inside)[0]
 
@@ -332,8 +316,7 @@ class Continuation:
         if region is None:
             return False
         p = self.problem
-        net = p.system.nm.network
-        outside = np.setdiff1d(np.arange(net.num_nodes), region)
+        outside = np.setdiff1d(np.arange(p.layout.num_nodes), region)
         restore(p, start)
         p.set_load(lam_to)
         self._predict(lam_to - lam_from)

@@ -274,9 +274,7 @@ def _negative_curvature(ksp: PETSc.KSP, A: PETSc.Mat, D: PETSc.Vec, F: PETSc.Vec
     if ctx.rot_dofs is not None and len(ctx.rot_dofs):
         rmax = float(np.max(np.linalg.norm(v.array_r[ctx.rot_dofs], axis=1), initial=0.0))
     rmax = problem.comm.allreduce(rmax, op=MPI.MAX)
-    nv = problem.system.nm.num_owned_vertices
-    umax = float(np.max(np.linalg.norm(v.array_r[problem.system.vertex_dofs[:nv, :3]], axis=1), initial=0.0))
-    umax = problem.comm.allreduce(umax, op=MPI.MAX)
+    umax = problem.layout.largest_nodal(v.array_r, "displacement")
     scale = min((o.max_rotation_step or 0.5) / rmax if rmax > 0 else np.inf,
                 0.1 * problem.length_scale / umax if umax > 0 else np.inf)
     if not np.isfinite(scale):
@@ -321,16 +319,7 @@ def _perturb(problem: StaticProblem, x: PETSc.Vec, size: float, seed: int) -> No
 
 def _perturbation(problem: StaticProblem, size: float, seed: int) -> np.ndarray:
     """A deterministic, rank-independent displacement perturbation of the free nodes."""
-    s = problem.system
-    net = s.nm.network
-    rng = np.random.default_rng(seed)
-    per_node = rng.standard_normal((net.num_nodes, 3))
-    per_node /= np.linalg.norm(per_node, axis=1, keepdims=True)
-    n = s.num_owned_dofs
-    out = np.zeros(n)
-    nv = s.nm.num_owned_vertices
-    dofs = s.vertex_dofs[:nv, :3]
-    out[dofs.ravel()] = size * per_node[s.nm.vertex_node[:nv]].ravel()
+    out = problem.layout.perturbation(size, seed, problem.system.num_owned_dofs)
     out[problem.constrained] = 0.0
     return out
 
@@ -370,9 +359,7 @@ class _Context:
         self.p = problem
         self.nopt = nopt
         self.tolerances = tolerances
-        s = problem.system
-        nv = s.nm.num_owned_vertices
-        self.rot_dofs = s.vertex_dofs[:nv, 3:] if s.has_rotations else None
+        self.rot_dofs = problem.layout.rotation_dofs
         self.allow_rebase = True
         self.rebases = 0
         self.offset = 0.0  # potential lost or gained by rebases (see DescentResult.energy_end)
@@ -470,11 +457,7 @@ class _Context:
 
     def largest_nodal(self, v: PETSc.Vec, first: int) -> float:
         """Largest nodal norm of the translation (``first = 0``) or rotation (3) part of v."""
-        dofs = self.p.system.vertex_dofs[:self.p.system.nm.num_owned_vertices, first:first + 3]
-        if first == 3 and self.rot_dofs is None:
-            return 0.0
-        local = float(np.max(np.linalg.norm(v.array_r[dofs], axis=1))) if len(dofs) else 0.0
-        return self.p.comm.allreduce(local, op=MPI.MAX)
+        return self.p.layout.largest_nodal(v.array_r, "displacement" if first == 0 else "rotation")
 
     def cap(self, dx: PETSc.Vec, limit: float | None) -> float:
         """Scale dx so that no node rotates by more than ``limit``; returns the factor."""
@@ -904,9 +887,7 @@ def _lm_descent(problem: StaticProblem, options: DescentOptions | None = None,
     configure_direct_solver(prefix, nopt.linear_solver)
     ksp = prefixed_ksp(comm, prefix)
     B = None
-    s = problem.system
-    nv = s.nm.num_owned_vertices
-    rot_dofs = s.vertex_dofs[:nv, 3:] if s.has_rotations else None
+    rot_dofs = problem.layout.rotation_dofs
 
     def tol() -> tuple[float, float]:
         if tolerances is not None:

@@ -152,9 +152,9 @@ def rigid_body_modes(problem) -> PETSc.NullSpace:  # noqa: ANN001
         from fenics_fibers.errors import InputError
 
         raise InputError("the iterative solver needs P1P1 elements", field="linear_solver", value="gamg")
-    nv = s.nm.num_owned_vertices
-    vd = s.vertex_dofs[:nv]
-    x = s.nm.network.nodes[s.nm.vertex_node[:nv]] - s.nm.network.box.mean(axis=0)
+    vd = problem.layout.node_dofs
+    nv = len(vd)
+    x = problem.layout.coordinates
     vecs = []
     for k in range(6):
         v = problem.A.createVecRight()
@@ -249,10 +249,8 @@ class NewtonSolver:
         self._damped: list[bool] = []
         self._norms = (np.inf, np.inf)
         self._reason = ""
-        system = problem.system
-        nv = problem.system.nm.num_owned_vertices
-        self._rot_dofs = system.vertex_dofs[:nv, 3:] if system.has_rotations else None
-        self._disp_dofs = system.vertex_dofs[:nv, :3]
+        self._rot_dofs = problem.layout.rotation_dofs
+        self._disp_dofs = problem.layout.displacement_dofs
 
     def _build(self) -> None:
         """Create the SNES (again after a failed factorisation, which PETSc cannot reuse)."""
