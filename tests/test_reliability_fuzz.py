@@ -108,6 +108,10 @@ def run_main(argv: list[str], capsys) -> tuple[int, str, float]:  # noqa: ANN001
         code = main([str(a) for a in argv])
     except SystemExit as exc:  # argparse: a malformed option
         code = exc.code
+    except TimeoutError as exc:  # name the input, so that the case can be rerun by hand
+        files = [Path(a) for a in argv if str(a).endswith(".toml") and Path(a).is_file()]
+        raise TimeoutError(f"{exc}: {' '.join(map(str, argv))}" + "".join(
+            f"\n--- {f}\n{f.read_text()}" for f in files)) from None
     finally:
         signal.alarm(0)
         signal.signal(signal.SIGALRM, previous)
