@@ -710,6 +710,7 @@ def test_problem_size_estimate():
     ("initial_step = -0.1", "solver.initial_step", "> 0"),    # was: walked the load to t = -44 for ever
     ("max_iterations = 0", "solver.max_iterations", ">= 4"),  # was: never ended
     ("max_iterations = 1", "solver.max_iterations", ">= 4"),  # was: a 1e5-step crawl of descents
+    ('line_search = "cp"', "solver.line_search", "critical-point"),  # was: the same crawl (Newton ended at it 0)
     ('line_search = "wolfe"', "solver.line_search", "basic"),  # was: a PETSc traceback
     ('linear_solver = "umfpack"', "solver.linear_solver", "mumps"),  # was: exit 3, a convergence failure
     ("rtol = -1e-8", "solver.rtol", ">= 1e-14"),

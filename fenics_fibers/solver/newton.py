@@ -48,7 +48,8 @@ class NewtonOptions:
         rtol: Residual tolerance relative to the load scale (largest reaction or load).
         atol: Absolute floor as a fraction of the largest EA (the force floor is atol * EA in
             uN); moments use atol * EA * l (uN um).
-        line_search: SNES line search: ``basic``, ``l2``, ``cp`` or ``bt``.
+        line_search: SNES line search: ``basic``, ``l2`` or ``bt`` (``cp`` is refused: see
+            :data:`fenics_fibers.solver.options.SOLVER_OPTIONS`).
         max_rotation_step: Largest nodal rotation change per iteration (rad), or None.
         max_displacement_step: Largest nodal displacement change per iteration (um), or None.
         lag_jacobian: Refactorise every this many iterations (1: every iteration).

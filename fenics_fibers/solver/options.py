@@ -60,7 +60,10 @@ SOLVER_OPTIONS: dict[str, OptionSpec] = {
                                  why="Newton iterations per step; a smooth step takes 3 from the predictor, and "
                                  "with fewer every step fails over to an energy descent at the smallest step: "
                                  "a 4-element beam then crawls to t = 1 in 1e5 steps"),
-    "line_search": OptionSpec("newton", "line_search", str, choices=("basic", "l2", "cp", "bt")),
+    "line_search": OptionSpec("newton", "line_search", str, choices=("basic", "l2", "bt"),
+                              why="cp, PETSc's critical-point line search, is not offered: with this package's "
+                              "convergence test it ends Newton at iteration 0, so every step falls back to an "
+                              "energy descent at the smallest step"),
     "max_rotation_step": OptionSpec("newton", "max_rotation_step", float, 1e-3, math.pi, optional=True,
                                     why="rad per Newton iteration; below 1e-3 Newton cannot cover a rotation of "
                                     "order 1 within its iterations and the continuation cuts and descends without end"),
@@ -124,7 +127,8 @@ def _check_value(key: str, spec: OptionSpec, v: Any) -> None:
     if spec.kind is str:
         choices = _choices(spec)
         if not isinstance(v, str) or (choices is not None and v not in choices):
-            raise InputError(f"expected one of {', '.join(choices or ())}", field=key, value=v)
+            raise InputError(f"expected one of {', '.join(choices or ())}" + (f" ({spec.why})" if spec.why else ""),
+                             field=key, value=v)
         return
     wrong_int = spec.kind is int and not isinstance(v, int)
     if isinstance(v, bool) or not isinstance(v, (int, float)) or wrong_int:
