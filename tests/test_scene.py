@@ -227,3 +227,7 @@ def test_scene_needs_steps_or_arclength_not_both(tmp_path):
     scene["arclength"] = {"target_load": 1.0, "method": "newton"}
     with pytest.raises(SceneError, match="arclength.method"):
         parse_scene(scene, tmp_path / "s.toml")
+    scene["arclength"] = {"target_load": 1.0}
+    scene["solver"] = {"rtol": 1e-8}  # would be ignored by arc length: refused
+    with pytest.raises(SceneError, match=r"\[solver\] applies to load control"):
+        parse_scene(scene, tmp_path / "s.toml")

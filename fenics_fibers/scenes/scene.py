@@ -133,8 +133,7 @@ def parse_arclength(table: dict[str, Any], file: object = None) -> dict[str, Any
 
     Raises:
         SceneError: A value :class:`~fenics_fibers.solver.arclength.ArcLengthOptions`
-            refuses, or no stop criterion (``target_load``, ``max_arc_length``; ``max_steps``
-            alone is allowed).
+            refuses (the run always stops: ``max_steps`` defaults to 500).
     """
     from fenics_fibers.errors import InputError
     from fenics_fibers.solver.arclength import ArcLengthOptions
@@ -297,6 +296,9 @@ def parse_scene(data: dict[str, Any], source: str | os.PathLike | None = None) -
             vecs.append([compile_expression(c, f"{where}.{key}[{j}]", file) for j, c in enumerate(v)])
         loads.append(LoadSpec(ld["group"], vecs[0], vecs[1]))
     arclength = None
+    if "arclength" in data and "solver" in data:  # [solver] drives load control only: it would be ignored
+        raise SceneError("[solver] applies to load control ([steps]); give the arc-length solver's options "
+                         "(rtol, atol, max_iterations, linear_solver, ...) in [arclength]", file=file, field="solver")
     if "arclength" in data:
         arclength = parse_arclength(ck.table(data["arclength"], "arclength", _ARCLENGTH_KEYS), file)
         steps: list[float] = []
