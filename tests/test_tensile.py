@@ -580,9 +580,9 @@ def test_rebases_are_suspended_inside_the_block():
 @pytest.mark.slow
 def test_finite_probes_match_the_tangent_where_a_rebase_is_due(tmp_path):
     """5^3 network, seed 7, D 300 nm, to 30 %: at 20 and 30 % the largest rotation is past the
-    rebase angle. The force probe (0.02 um) must match the tangent and release no energy;
-    before probes suspended rebases, its first step rebased the rotations and it measured a
-    re-equilibrated state (k off by up to 3x, energy released 30-600x its work). ~100 s."""
+    rebase angle. The force probe (0.02 um) must match the tangent and release no energy: a
+    probe that rebased the rotations at its first step would measure a re-equilibrated state
+    (docs/notes/probes.md). ~100 s."""
     net = generate_network(LatticeParameters(cells=5, z=3.7, seed=7, radius=0.15))
     probes = ProbeOptions(count=4, methods=("tangent", "force", "displacement"))
     TensileTest(net, TensileOptions(max_strain=0.3, record_every=0.05, probes=probes, fields=False),

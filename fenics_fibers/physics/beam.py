@@ -408,20 +408,24 @@ class BeamSystem:
         self.Rn.x.array[:] = np.tile(np.eye(3).ravel(), n)
         self.Kn.x.array[:] = 0.0
 
+    def _rebase_allowed(self) -> bool:
+        """A base to move (rotations), an update rule that moves it (not ``total``), and not
+        inside :meth:`rebases_suspended`."""
+        has_base = self.Rn is not None or self.base is not None
+        return has_base and self.rotation_update != "total" and not self._no_rebase
+
     def needs_rebase(self) -> bool:
         """Whether the rotation update rule asks for a rebase at the current state (never
         inside :meth:`rebases_suspended`)."""
-        if (self.Rn is None and self.base is None) or self.rotation_update == "total" or self._no_rebase:
+        if not self._rebase_allowed():
             return False
         return self.rotation_update == "incremental" or self.max_rotation() > AUTO_REBASE_ANGLE
 
     def rotation_too_large(self) -> bool:
         """Whether the largest nodal rotation unknown exceeds ``AUTO_REBASE_ANGLE`` (rad) and a
-        rebase is allowed (rotations, not ``total``, not inside :meth:`rebases_suspended`):
-        the rule the energy descents move their base by, under every update rule."""
-        if (self.Rn is None and self.base is None) or self.rotation_update == "total" or self._no_rebase:
-            return False
-        return self.max_rotation() > AUTO_REBASE_ANGLE
+        rebase is allowed (see :meth:`needs_rebase`): the rule the energy descents move their
+        base by, under every update rule."""
+        return self._rebase_allowed() and self.max_rotation() > AUTO_REBASE_ANGLE
 
     @contextlib.contextmanager
     def rebases_suspended(self) -> Iterator[None]:
@@ -430,8 +434,7 @@ class BeamSystem:
         For small excursions from a stored state, such as a stiffness probe: under the
         ``vector`` interpolation a rebase changes the discrete energy slightly, so a probe
         that rebased at its first step would measure the response of a re-equilibrated,
-        different state (on a 5^3 network at 30 % strain: energy released 2e-4 uN um, 30-600
-        times the probe's work, and force-probe k off by up to 3x).
+        different state (docs/notes/probes.md).
         """
         before, self._no_rebase = self._no_rebase, True
         try:

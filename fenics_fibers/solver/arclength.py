@@ -283,8 +283,6 @@ class ArcLength:
         darr[p.free_force] = 1.0 / max(n_free, 1)
         darr[p.free_moment] = self.rotation_length**2 / max(n_free, 1)
         self.D.array_w[:] = darr
-        # --- rotation dofs of owned vertices (for the rotation limits)
-        self._rot_dofs = p.layout.rotation_dofs
         # --- work vectors and the direct solver
         self.x_n = p.x.duplicate()
         self.dx = p.x.duplicate()
@@ -320,11 +318,7 @@ class ArcLength:
         return list(self.comm.allreduce(local, op=MPI.SUM))
 
     def _max_rotation(self, v: PETSc.Vec) -> float:
-        if self._rot_dofs is None or not len(self._rot_dofs):
-            loc = 0.0
-        else:
-            loc = float(np.max(np.linalg.norm(v.array_r[self._rot_dofs], axis=1)))
-        return self.comm.allreduce(loc, op=MPI.MAX)
+        return self.problem.layout.largest_nodal(v.array_r, "rotation")
 
     def _log(self, **entry) -> None:  # noqa: ANN003
         self.log.append(entry)

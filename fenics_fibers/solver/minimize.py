@@ -270,10 +270,7 @@ def _negative_curvature(ksp: PETSc.KSP, A: PETSc.Mat, D: PETSc.Vec, F: PETSc.Vec
         return None
     if F.dot(v) > 0:
         v.scale(-1.0)
-    rmax = 0.0
-    if ctx.rot_dofs is not None and len(ctx.rot_dofs):
-        rmax = float(np.max(np.linalg.norm(v.array_r[ctx.rot_dofs], axis=1), initial=0.0))
-    rmax = problem.comm.allreduce(rmax, op=MPI.MAX)
+    rmax = problem.layout.largest_nodal(v.array_r, "rotation")
     umax = problem.layout.largest_nodal(v.array_r, "displacement")
     scale = min((o.max_rotation_step or 0.5) / rmax if rmax > 0 else np.inf,
                 0.1 * problem.length_scale / umax if umax > 0 else np.inf)
@@ -359,7 +356,6 @@ class _Context:
         self.p = problem
         self.nopt = nopt
         self.tolerances = tolerances
-        self.rot_dofs = problem.layout.rotation_dofs
         self.allow_rebase = True
         self.rebases = 0
         self.offset = 0.0  # potential lost or gained by rebases (see DescentResult.energy_end)
@@ -461,11 +457,7 @@ class _Context:
 
     def cap(self, dx: PETSc.Vec, limit: float | None) -> float:
         """Scale dx so that no node rotates by more than ``limit``; returns the factor."""
-        if not limit or self.rot_dofs is None or not len(self.rot_dofs):
-            rmax = 0.0
-        else:
-            rmax = float(np.max(np.linalg.norm(dx.array_r[self.rot_dofs], axis=1)))
-        rmax = self.p.comm.allreduce(rmax, op=MPI.MAX)
+        rmax = self.p.layout.largest_nodal(dx.array_r, "rotation") if limit else 0.0
         if limit and rmax > limit:
             dx.scale(limit / rmax)
             return limit / rmax
@@ -887,7 +879,6 @@ def _lm_descent(problem: StaticProblem, options: DescentOptions | None = None,
     configure_direct_solver(prefix, nopt.linear_solver)
     ksp = prefixed_ksp(comm, prefix)
     B = None
-    rot_dofs = problem.layout.rotation_dofs
 
     def tol() -> tuple[float, float]:
         if tolerances is not None:
@@ -962,11 +953,7 @@ def _lm_descent(problem: StaticProblem, options: DescentOptions | None = None,
                 reason = "linear_solver"
                 break
             continue
-        if o.max_rotation_step and rot_dofs is not None and len(rot_dofs):
-            rmax = float(np.max(np.linalg.norm(dx.array_r[rot_dofs], axis=1)))
-        else:
-            rmax = 0.0
-        rmax = comm.allreduce(rmax, op=MPI.MAX)
+        rmax = problem.layout.largest_nodal(dx.array_r, "rotation") if o.max_rotation_step else 0.0
         if o.max_rotation_step and rmax > o.max_rotation_step:
             dx.scale(o.max_rotation_step / rmax)
         A.mult(dx, Kdx)

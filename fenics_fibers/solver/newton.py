@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from fenics_fibers._mpi import MPI
+import fenics_fibers._mpi  # noqa: F401  (MPI before PETSc)
 from fenics_fibers.problem import StaticProblem
 
 from petsc4py import PETSc  # noqa: E402
@@ -250,8 +250,6 @@ class NewtonSolver:
         self._damped: list[bool] = []
         self._norms = (np.inf, np.inf)
         self._reason = ""
-        self._rot_dofs = problem.layout.rotation_dofs
-        self._disp_dofs = problem.layout.displacement_dofs
 
     def _build(self) -> None:
         """Create the SNES (again after a failed factorisation, which PETSc cannot reuse)."""
@@ -301,17 +299,10 @@ class NewtonSolver:
         t = time.perf_counter()
         arr = y.array_r
         scale = 1.0
-        comm = self.problem.comm
         o = self.options
-        if o.max_rotation_step and self._rot_dofs is not None and len(self._rot_dofs):
-            rmax = float(np.max(np.linalg.norm(arr[self._rot_dofs], axis=1)))
-        else:
-            rmax = 0.0
-        if o.max_displacement_step and len(self._disp_dofs):
-            umax = float(np.max(np.linalg.norm(arr[self._disp_dofs], axis=1)))
-        else:
-            umax = 0.0
-        rmax, umax = comm.allreduce(rmax, op=MPI.MAX), comm.allreduce(umax, op=MPI.MAX)
+        layout = self.problem.layout
+        rmax = layout.largest_nodal(arr, "rotation") if o.max_rotation_step else 0.0
+        umax = layout.largest_nodal(arr, "displacement") if o.max_displacement_step else 0.0
         if o.max_rotation_step and rmax > o.max_rotation_step:
             scale = min(scale, o.max_rotation_step / rmax)
         if o.max_displacement_step and umax > o.max_displacement_step:
