@@ -72,8 +72,8 @@ def test_generator_invariants_property(cells, z, jitter, m, seed):
                           z_tolerance=0.05 if cells == 3 else 0.02)
     try:
         net = generate_network(p)
-    except InputError as exc:  # small lattices cannot hit every z: must say so clearly
-        assert "cannot reach z" in str(exc) or "only has z" in str(exc)
+    except InputError as exc:  # small lattices cannot hit every z, or lose a face: must say so clearly
+        assert "cannot reach z" in str(exc) or "only has z" in str(exc) or "face of this" in str(exc)
         return
     _check_invariants(net, p)
     assert net.num_elements == m * net.num_fibers
@@ -225,3 +225,12 @@ def test_face_groups_hold_the_same_material_at_every_refinement():
                 assert on[net.elements[net.element_fiber == fib]].all(), (face, m, n)
     # the case is not vacuous: some fibers lie in a face plane, so the groups do grow with m
     assert sum(len(nets[4].groups[f]) - len(base.groups[f]) for f in base.groups) > 0
+
+
+def test_a_lattice_whose_dilution_empties_a_face_is_refused():
+    """2 cells at z 3.0, seed 2: dilution leaves no node on the z0 face; such a network could
+    not be gripped there and its file would not say where the box ends (found by the
+    round-trip property test)."""
+    with pytest.raises(InputError, match="no node on the z0 face"):
+        generate_network(LatticeParameters(cells=2, cell_size=5.0, z=3.0, jitter=0.0, elements_per_fiber=1, seed=2,
+                                           radius=0.25, z_tolerance=0.1))

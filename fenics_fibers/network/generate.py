@@ -346,7 +346,8 @@ def generate_network(params: LatticeParameters | None = None, **overrides: Any) 
         The network, with coordinates in um and the box ``[0, cells * cell_size]^3``.
 
     Raises:
-        InputError: A parameter is out of range, or the target z cannot be reached.
+        InputError: A parameter is out of range, the target z cannot be reached, or the
+            dilution leaves a face of the box without nodes.
     """
     p = LatticeParameters() if params is None else params
     if overrides:
@@ -376,13 +377,18 @@ def generate_network(params: LatticeParameters | None = None, **overrides: Any) 
     nodes, elements, element_fiber = subdivide(x, fibers, p.elements_per_fiber)
     nodes = np.round(nodes, DECIMALS)
     box = np.array([[0.0, 0.0, 0.0], [length, length, length]])
+    groups = faces_from_box(nodes, box)
+    empty = [name for name, ids in groups.items() if not len(ids)]
+    if empty:  # a face without nodes cannot be gripped, and a file cannot say where the box ends
+        raise InputError(f"dilution left no node on the {empty[0]} face of this {p.cells}-cell lattice; use more "
+                         "cells, a higher z or another seed", field="cells", value=p.cells)
     return Network(
         nodes=nodes,
         elements=elements,
         element_fiber=element_fiber,
         fiber_radius=radius,
         box=box,
-        groups=faces_from_box(nodes, box),
+        groups=groups,
         metadata={"generator": "fcc", "parameters": p.as_dict()},
     )
 
