@@ -33,7 +33,7 @@ Usage::
     .venv/bin/python benchmarks/cascade_rules.py --repeat 3 --variants current "no slow rule"
     .venv/bin/python benchmarks/cascade_rules.py --seed 2 --variants current "shift memory"
 
-Writes ``results/cascade_rules_c<cells>.md`` and ``.csv`` (``_c<cells>_s<seed>`` for seeds other than 1). Costs are process CPU time (robust to
+Writes ``results/cascade_rules_c<cells>.md`` and ``.csv`` (``_c<cells>_s<seed>`` for seeds other than 1, ``_m<m>`` for other than 2 elements per fiber). Costs are process CPU time (robust to
 other jobs on the cores) and wall time of ``TensileTest.run`` from the checkpoint.
 Units: strain dimensionless, stress MPa, energy uN um.
 """
@@ -78,6 +78,7 @@ VARIANTS = {
     "no rebase": ({}, DescentOptions(rebase=False)),
     "qn hand-over": ({}, DescentOptions(handover="qn")),
     "qn": ({}, DescentOptions(method="qn")),
+    "stiff soc": ({}, DescentOptions(stiff_correction=True)),
     "secant predictor": ({"predictor": "secant"}, DescentOptions()),
     "shift0 1e-3": ({}, DescentOptions(shift0=1e-3)),
     "shift memory": ({}, DescentOptions(shift_memory=True)),
@@ -90,7 +91,8 @@ VARIANTS = {
 def network(args: argparse.Namespace):  # noqa: ANN201
     """The benchmark network: ``cells``^3 FCC cells of ``cell_size`` um, z, jitter 4 um, ``seed``."""
     return generate_network(LatticeParameters(cells=args.cells, cell_size=args.cell_size, z=args.z, jitter=4.0,
-                                              min_fiber_length=1.0, seed=args.seed, radius=args.radius))
+                                              min_fiber_length=1.0, seed=args.seed, radius=args.radius,
+                                              elements_per_fiber=args.elements_per_fiber))
 
 
 def options(args: argparse.Namespace, max_strain: float) -> TensileOptions:
@@ -99,8 +101,9 @@ def options(args: argparse.Namespace, max_strain: float) -> TensileOptions:
 
 
 def _seed_suffix(args: argparse.Namespace) -> str:
-    """``_s<seed>`` in file and folder names; none for seed 1 (the names of the first runs)."""
-    return "" if args.seed == 1 else f"_s{args.seed}"
+    """``_s<seed>`` and ``_m<elements per fiber>`` in file and folder names; none for seed 1 and 2 elements."""
+    return ("" if args.seed == 1 else f"_s{args.seed}") + ("" if args.elements_per_fiber == 2
+                                                            else f"_m{args.elements_per_fiber}")
 
 
 def checkpoint(args: argparse.Namespace, net, comm) -> Path:  # noqa: ANN001
@@ -164,6 +167,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--z", type=float, default=3.7)
     ap.add_argument("--radius", type=float, default=0.05, help="fiber radius in um (default 0.05)")
     ap.add_argument("--seed", type=int, default=1, help="network seed (default 1)")
+    ap.add_argument("--elements-per-fiber", type=int, default=2, help="straight elements per fiber (default 2)")
     ap.add_argument("--start", type=float, default=0.35, help="start strain (checkpoint)")
     ap.add_argument("--end", type=float, default=0.425, help="end strain")
     ap.add_argument("--variants", nargs="+", default=list(VARIANTS), choices=list(VARIANTS))

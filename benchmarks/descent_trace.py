@@ -53,6 +53,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--z", type=float, default=3.7)
     ap.add_argument("--radius", type=float, default=0.05)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--elements-per-fiber", type=int, default=2)
     ap.add_argument("--start", type=float, default=0.35)
     ap.add_argument("--end", type=float, default=0.375)
     ap.add_argument("--work", default=str(HERE / "results" / "cascade_rules_work"))
