@@ -78,7 +78,6 @@ VARIANTS = {
     "no rebase": ({}, DescentOptions(rebase=False)),
     "qn hand-over": ({}, DescentOptions(handover="qn")),
     "qn": ({}, DescentOptions(method="qn")),
-    "stiff soc": ({}, DescentOptions(stiff_correction=True)),
     "secant predictor": ({"predictor": "secant"}, DescentOptions()),
     "shift0 1e-3": ({}, DescentOptions(shift0=1e-3)),
     "shift memory": ({}, DescentOptions(shift_memory=True)),

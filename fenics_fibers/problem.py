@@ -369,35 +369,6 @@ class StaticProblem:
         fem_petsc.assemble_matrix(A, self.system.jacobian_form, bcs=self.bcs)
         A.assemble()
 
-    def stiff_excess(self, x: PETSc.Vec, dx: PETSc.Vec, out: PETSc.Vec) -> None:
-        """out = F_s(x + dx) - F_s(x) - H_s(x) dx on free rows (0 on constrained rows).
-
-        F_s is the residual of the system's stiff energy part (stretch and shear): the
-        nonlinear excess of its rows along a step, which a second-order correction removes.
-        Leaves the unknown at x.
-        """
-        res, act, d = self.system.stiff_forms
-        n = self.system.num_owned_dofs
-        d.x.array[:n] = dx.array_r
-        d.x.scatter_forward()
-        tmp = out.duplicate()
-        with tmp.localForm() as loc:
-            loc.set(0.0)
-        with out.localForm() as loc:
-            loc.set(0.0)
-        self.from_vec(x)
-        fem_petsc.assemble_vector(tmp, res)
-        fem_petsc.assemble_vector(tmp, act)
-        self.system.w.x.array[:n] = x.array_r + dx.array_r
-        self.system.w.x.scatter_forward()
-        fem_petsc.assemble_vector(out, res)
-        with out.localForm() as lo, tmp.localForm() as lt:
-            lo.axpy(-1.0, lt)
-        out.ghostUpdate(addv=PETSc.InsertMode.ADD, mode=PETSc.ScatterMode.REVERSE)
-        out.array_w[self.constrained] = 0.0
-        tmp.destroy()
-        self.from_vec(x)
-
     # ----------------------------------------------------- residual measures
     def residual_norms(self, b: PETSc.Vec) -> tuple[float, float]:
         """Max norms of the free force rows (uN) and free moment rows (uN um) of b."""

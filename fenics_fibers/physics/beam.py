@@ -384,21 +384,6 @@ class BeamSystem:
         out["total"] = sum(out[k] for k in ENERGY_PARTS)
         return out
 
-    @cached_property
-    def stiff_forms(self) -> tuple[fem.Form, fem.Form, fem.Function]:
-        """Forms of the stiff (stretch and shear) part of the energy, for a second-order correction.
-
-        Returns:
-            ``(F_s, H_s d, d)``: the residual of ``U_stretch + U_shear`` (uN, uN um), the
-            action of its Hessian on the function ``d`` (same units), and ``d`` (a function
-            of the unknown's space the caller fills with a step).
-        """
-        stiff = (self.density["stretch"] + self.density["shear"]) * self.dx
-        res = ufl.derivative(stiff, self.w, self.v)
-        d = fem.Function(self.V)
-        act = ufl.action(ufl.derivative(res, self.w, self.dw), d)
-        return fem.form(res), fem.form(act), d
-
     def total_energy(self) -> float:
         """Internal energy U (uN um), from the energy form itself."""
         return self.mesh.comm.allreduce(fem.assemble_scalar(self.energy_form), op=MPI.SUM)

@@ -103,7 +103,6 @@ class DescentOptions:
     qn_iterations: int = 4000
     qn_memory: int = 10
     qn_refresh: int = 20
-    stiff_correction: bool = False
 
     def __post_init__(self) -> None:
         from fenics_fibers.errors import InputError
@@ -395,8 +394,7 @@ class _Context:
         return prefix, energy, scaled, D, B
 
     def line_search(self, x: PETSc.Vec, dx: PETSc.Vec, trial: PETSc.Vec, energy: float, scaled: float,
-                    slope: float, e_start: float, dy: PETSc.Vec | None = None
-                    ) -> tuple[bool, float, float, float, int]:
+                    slope: float, e_start: float) -> tuple[bool, float, float, float, int]:
         """Armijo backtracking on the energy along dx from x (halving, at most 30 trials).
 
         A trial whose energy differs from the current one only at round-off is judged by
@@ -411,8 +409,6 @@ class _Context:
         for cuts in range(30):
             x.copy(trial)
             trial.axpy(alpha, dx)
-            if dy is not None:  # curvilinear: x + a dx + a^2 dy
-                trial.axpy(alpha * alpha, dy)
             e_trial, s_trial = self.evaluate(trial)
             if abs(e_trial - energy) <= roundoff:
                 ok = s_trial < scaled
@@ -533,12 +529,7 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
             nc = _negative_curvature(ksp, A, D, F, problem, ctx, o)
         capf = ctx.cap(dx, o.max_rotation_step)
         slope = F.dot(dx)  # directional derivative of the energy (< 0: descent)
-        dy = None
-        if o.stiff_correction:
-            dy = _stiff_correction(problem, ksp, x, dx)
-        ok, alpha, e_trial, s_trial, _ = ctx.line_search(x, dx, trial, energy, scaled, slope, e_start, dy)
-        if dy is not None:
-            dy.destroy()
+        ok, alpha, e_trial, s_trial, _ = ctx.line_search(x, dx, trial, energy, scaled, slope, e_start)
         if nc is not None:
             # a step along the direction of negative curvature: from near a saddle the
             # shifted Newton step only grows the unstable component geometrically
@@ -585,32 +576,6 @@ def _inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOpti
     B.destroy()
     return DescentResult(reason == "converged", it, accepted, e_start, energy + ctx.offset, neg if reason != "converged" else 0,
                          reason, time.perf_counter() - t0, fact, history, ctx.rebases)
-
-
-def _stiff_correction(problem: StaticProblem, ksp: PETSc.KSP, x: PETSc.Vec, dx: PETSc.Vec) -> PETSc.Vec | None:
-    """Second-order correction of a step for the stiff energy part: dy = -K^-1 (excess).
-
-    The excess is what the stretch and shear rows gain beyond their linearisation along dx
-    (a rigid rotation of a short stiff element, followed linearly, stretches it); dy pulls
-    the step back onto the stiff constraint manifold with the factorisation already made.
-    None when dy is not smaller than dx (the model is no guide there).
-    """
-    e = dx.duplicate()
-    problem.stiff_excess(x, dx, e)
-    e.scale(-1.0)
-    dy = dx.duplicate()
-    ksp.solve(e, dy)
-    e.destroy()
-    lay = problem.layout
-    big = max(lay.largest_nodal(dy.array_r, "displacement") / max(lay.largest_nodal(dx.array_r, "displacement"), 1e-300),
-              0.0)
-    import os, sys
-    if os.environ.get("FF_SOC_DEBUG"):
-        print(f"soc ratio {big:.3g} dx {lay.largest_nodal(dx.array_r, 'displacement'):.3g}", file=sys.stderr, flush=True)
-    if not np.isfinite(big) or big > 1.0:
-        dy.destroy()
-        return None
-    return dy
 
 
 def _shifted_factorization(A: PETSc.Mat, B: PETSc.Mat, D: PETSc.Vec, mu: float, mu0: float, prefix: str,
