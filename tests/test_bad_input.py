@@ -141,9 +141,10 @@ def test_solve_scene_with_bad_predictor_is_refused_at_parse(tmp_path, net_file):
 def test_stretch_with_zero_descent_iterations(tmp_path, net_file):
     path, _ = net_file
     res = cli("stretch", path, "--descent-iterations", "0", "--out", tmp_path / "o", "--no-progress")
-    # argparse: the usage, then one error line naming the option
+    # checked by the solver options' one definition: one error line naming the flag and value
     assert res.returncode == 2 and "Traceback" not in res.stderr
-    assert "--descent-iterations" in res.stderr.strip().splitlines()[-1] and "> 0" in res.stderr
+    lines = res.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--descent-iterations = 0" in lines[0] and "positive integer" in lines[0]
     assert not (tmp_path / "o").exists()
 
 

@@ -144,3 +144,29 @@ def test_status_lines_go_to_stderr_data_to_stdout_and_quiet_silences_them(tmp_pa
     res = run_cli("stretch", str(net), "--max-strain", "0.02", "--record-every", "0.01", "--probes", "0",
                   "--no-fields", "--out", str(tmp_path / "s2"), "-q")
     assert res.returncode == 0 and res.stdout == "" and res.stderr == "", res
+
+
+def test_every_solver_option_is_a_flag_and_reaches_its_objects():
+    """The flags come from the one definition; one rotation cap reaches Newton and the descents."""
+    from fenics_fibers.cli import build_parser
+    from fenics_fibers.cli.options import flag, solver_from_args
+    from fenics_fibers.solver.options import SOLVER_OPTIONS
+
+    stretch = build_parser()._subparsers._group_actions[0].choices["stretch"]
+    flags = {s for a in stretch._actions for s in a.option_strings}
+    assert {flag(k) for k in SOLVER_OPTIONS} <= flags
+    args = build_parser().parse_args(["stretch", "n.msh", "--out", "o", "--grow", "2", "--max-rotation-step", "0.3",
+                                      "--no-check-stability", "--descent", "qn", "--max-step", "none"])
+    newton, cont, descent = solver_from_args(args)
+    assert (cont.grow, cont.check_stability, cont.max_step) == (2.0, False, None)
+    assert newton.max_rotation_step == descent.max_rotation_step == 0.3 and descent.method == "qn"
+    default = solver_from_args(build_parser().parse_args(["stretch", "n.msh", "--out", "o"]))
+    assert default[0].rtol == 1e-10 and default[2].max_rotation_step == 0.5  # flags not given: library defaults
+
+
+def test_bad_solver_flag_names_the_flag(capsys):
+    from fenics_fibers.cli import main
+
+    code = main(["stretch", "n.msh", "--out", "o", "--line-search", "cp"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and "--line-search = 'cp'" in err[0] and "critical-point" in err[0]

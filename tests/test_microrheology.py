@@ -490,7 +490,7 @@ def test_cli_subprocess_bad_input_one_line(tmp_path):
 
 
 def test_no_dolfinx_import():
-    code = ("import sys, fenics_fibers.analysis.microrheology, fenics_fibers.analysis.cli; "
+    code = ("import sys, fenics_fibers.analysis.microrheology, fenics_fibers.cli.cmd_microrheology; "
             "print(any(m.split('.')[0] in ('dolfinx', 'ufl', 'petsc4py') for m in sys.modules))")
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert res.stdout.strip() == "False", res.stderr

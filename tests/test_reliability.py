@@ -763,13 +763,14 @@ def test_solver_option_table_is_the_one_definition():
     from fenics_fibers.solver.continuation import ContinuationOptions
     from fenics_fibers.solver.minimize import DescentOptions
     from fenics_fibers.solver.newton import NewtonOptions
-    from fenics_fibers.solver.options import SOLVER_OPTIONS, check_solver_options
+    from fenics_fibers.solver.options import SOLVER_OPTIONS, check_solver_options, option_owners
 
     for keys in (scene._SOLVER_KEYS, study._SOLVER_KEYS):
-        assert all(k in SOLVER_OPTIONS and keys[k] is SOLVER_OPTIONS[k].kind for k in keys)
+        assert keys == {k: spec.kind for k, spec in SOLVER_OPTIONS.items()}  # every option, every entry point
     owners = {"newton": NewtonOptions, "continuation": ContinuationOptions, "descent": DescentOptions}
     for k, spec in SOLVER_OPTIONS.items():
-        assert spec.attr in owners[spec.owner].__dataclass_fields__, k
+        for owner in option_owners(k):
+            assert spec.attr in owners[owner].__dataclass_fields__, k
     check_solver_options(NewtonOptions(), ContinuationOptions(), DescentOptions())  # defaults are valid
 
 

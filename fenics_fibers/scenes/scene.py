@@ -25,7 +25,7 @@ from fenics_fibers.errors import FibersError, InputError, SceneError
 from fenics_fibers.network.model import Network
 from fenics_fibers.problem import COMPONENTS, Constraint, NodalLoad
 from fenics_fibers.scenes.expressions import check_expressions, compile_expression, visited_loads
-from fenics_fibers.scenes.schema import DESCENT_KEYS, Checker, read_toml, solver_from_table
+from fenics_fibers.scenes.schema import Checker, read_toml, solver_from_table
 from fenics_fibers.solver.options import option_types
 
 __all__ = ["Scene", "SupportSpec", "LoadSpec", "load_scene", "parse_scene", "parse_steps", "run_scene",
@@ -70,8 +70,8 @@ class Scene:
         arclength: Options of arc-length continuation (keys of
             :class:`~fenics_fibers.solver.arclength.ArcLengthOptions`), or None for load
             control through ``steps``. Every converged arc-length step is a record.
-        solver: Solver options (keys of NewtonOptions and ContinuationOptions, and the
-            descent keys of :data:`~fenics_fibers.scenes.schema.DESCENT_KEYS`).
+        solver: Solver options (keys of
+            :data:`~fenics_fibers.solver.options.SOLVER_OPTIONS`).
         fields: Write VTU fields per step.
         groups: Vertex groups to report (default: all).
         source: The scene file, for messages.
@@ -97,10 +97,7 @@ class Scene:
 
 
 #: The keys of a scene's ``[solver]`` table (types and limits: fenics_fibers.solver.options).
-_SOLVER_KEYS = option_types([
-    "rtol", "atol", "max_iterations", "line_search", "max_rotation_step", "max_displacement_step",
-    "lag_jacobian", "linear_solver", "initial_step", "min_step", "max_step", "fallback", "predictor",
-    "check_stability", "rescue", *DESCENT_KEYS])
+_SOLVER_KEYS = option_types()
 
 
 def _arclength_keys() -> dict[str, type]:

@@ -15,7 +15,7 @@ import numpy as np
 
 from fenics_fibers.errors import SceneError
 
-__all__ = ["DESCENT_KEYS", "Checker", "read_toml", "solver_from_table"]
+__all__ = ["Checker", "read_toml", "solver_from_table"]
 
 
 def read_toml(path: str | os.PathLike) -> dict[str, Any]:
@@ -82,19 +82,12 @@ class Checker:
         return float(v)
 
 
-#: Keys of a ``[solver]`` table that set the energy-descent fallback, and the
-#: :class:`~fenics_fibers.solver.minimize.DescentOptions` field each one sets.
-DESCENT_KEYS = {"descent": ("method", str), "descent_iterations": ("max_iterations", int),
-                "handover": ("handover", str), "handover_iterations": ("handover_iterations", int),
-                "shift_memory": ("shift_memory", bool)}
-
-
 def solver_from_table(solver: dict[str, Any], file: object = None, where: str = "solver",  # noqa: ANN201
                       span: float | None = None):
     """The Newton, continuation and descent options set by a ``[solver]`` table.
 
-    Keys are routed by name: fields of NewtonOptions, fields of ContinuationOptions, and
-    the descent keys of :data:`DESCENT_KEYS`.
+    The keys are those of :data:`fenics_fibers.solver.options.SOLVER_OPTIONS`, the one
+    definition every entry point shares.
 
     Args:
         solver: The parsed table (types already checked).
@@ -110,25 +103,12 @@ def solver_from_table(solver: dict[str, Any], file: object = None, where: str = 
     Raises:
         SceneError: A bad value (an unknown method, a non-positive count...), naming the key.
     """
-    from fenics_fibers.errors import InputError
-    from fenics_fibers.solver.continuation import ContinuationOptions
-    from fenics_fibers.solver.minimize import DescentOptions
-    from fenics_fibers.solver.newton import NewtonOptions
-
-    def pick(cls: type) -> dict[str, Any]:
-        return {k: v for k, v in solver.items() if k in cls.__dataclass_fields__ and k not in DESCENT_KEYS}
-
     from fenics_fibers.budget import check_step_count
-    from fenics_fibers.solver.options import check_solver_options
+    from fenics_fibers.errors import InputError
+    from fenics_fibers.solver.options import solver_options
 
     try:
-        descent = DescentOptions(**{DESCENT_KEYS[k][0]: v for k, v in solver.items() if k in DESCENT_KEYS})
-    except InputError as exc:  # DescentOptions names its own fields: map them to the keys
-        key = next((k for k, (f, _) in DESCENT_KEYS.items() if f == exc.field or k == exc.field), exc.field)
-        raise SceneError(exc.message, file=file, field=f"{where}.{key}", value=exc.value) from None
-    try:
-        newton, cont = NewtonOptions(**pick(NewtonOptions)), ContinuationOptions(**pick(ContinuationOptions))
-        check_solver_options(newton, cont, descent)  # every option and their relations, at once
+        newton, cont, descent = solver_options(solver)
         if span is not None:
             check_step_count(span, cont.max_step)
     except InputError as exc:  # named by the option keys (fenics_fibers.solver.options)

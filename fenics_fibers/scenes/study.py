@@ -24,7 +24,7 @@ Example (the paper's grid, see ``benchmarks/study_paper.toml``)::
     grips = "sliding"             # or fixed-base, clamped (fenics_fibers.scenes.tensile)
     held_rotations = "none"       # or base, both: faces whose nodal rotations are held
 
-    [solver]                      # optional: Newton and continuation keys, and the descent
+    [solver]                      # optional: any key of fenics_fibers.solver.options.SOLVER_OPTIONS
     descent = "inertia"           # inertia (default), lm or qn (docs/solver.md)
     descent_iterations = 400      # limit of an inertia (then: LM hand-over) or lm descent
     handover_iterations = 400     # of the LM hand-over
@@ -41,7 +41,7 @@ from pathlib import Path
 from typing import Any
 
 from fenics_fibers.errors import SceneError
-from fenics_fibers.scenes.schema import DESCENT_KEYS, Checker, read_toml, solver_from_table
+from fenics_fibers.scenes.schema import Checker, read_toml, solver_from_table
 from fenics_fibers.solver.options import option_types
 
 __all__ = ["StudyRun", "Study", "load_study", "parse_study", "rank_groups", "estimated_cost", "assign_runs",
@@ -101,8 +101,7 @@ _STUDY_KEYS = {"preset": str, "z": list, "diameter": list, "seeds": list, "probe
 _NETWORK_KEYS = {"cells": int, "cell_size": float, "jitter": float, "min_fiber_length": float,
                  "elements_per_fiber": int}
 #: The keys of a study's ``[solver]`` table (types and limits: fenics_fibers.solver.options).
-_SOLVER_KEYS = option_types(["rtol", "max_rotation_step", "initial_step", "min_step", "predictor", "rescue",
-                             *DESCENT_KEYS])
+_SOLVER_KEYS = option_types()
 
 
 def parse_study(data: dict[str, Any], source: object = None) -> Study:

@@ -33,7 +33,8 @@ from pathlib import Path
 
 import numpy as np
 
-from fenics_fibers.errors import ConvergenceError, InputError, MechanismError
+from fenics_fibers.errors import ConvergenceError, MechanismError
+from fenics_fibers.solver.options import ContinuationOptions  # noqa: F401  (defined there, re-exported)
 from fenics_fibers.problem import Constraint, StaticProblem
 from fenics_fibers.solver.minimize import DescentOptions, energy_descent
 from fenics_fibers.solver.newton import NewtonOptions, NewtonSolver
@@ -43,87 +44,6 @@ from fenics_fibers.solver.tangent import Tangent
 _log = logging.getLogger("fenics_fibers.solver")
 
 __all__ = ["ContinuationOptions", "Continuation", "StepRecord", "SnapEvent"]
-
-
-@dataclass
-class ContinuationOptions:
-    """Options of the continuation engine.
-
-    Args:
-        initial_step: First step of the load parameter.
-        min_step: Smallest step before the fallback is used.
-        max_step: Largest step (default: no limit but the record spacing).
-        grow: Step growth factor after an easy step.
-        easy_iterations: A step is easy if Newton took at most this many iterations.
-        cut: Step reduction factor after a failure.
-        cycle_cuts: Cuts tried after a 2-cycle/stagnation before the fallback.
-        slow_cuts: Cuts tried after Newton failures of kind ``slow`` (no progress while
-            the rotation cap shortens its steps) in a row, at steps no longer than
-            ``max_snap_step``, before the fallback. Such a failure usually means the step
-            is too large, but at a fold it recurs at every step size: on the paper network
-            (z = 5.0, d = 500 nm, 12-24 % strain) chains of 10-11 ``slow`` failures from
-            0.01 down to min_step took more time than all the descents after them.
-        max_snap_step: In a cascade of snaps (right after a fallback) the next failed step
-            goes to the fallback at once if it is at most this long; the steps of a cascade
-            double up to it. It bounds the load interval one descent jumps over (the path
-            inside it is not followed); None: no bound.
-        predictor: ``secant``, ``tangent`` or ``none``. ``secant`` extrapolates the
-            increment of the last smooth step (Newton converged without a fallback).
-            ``tangent`` does the same after a smooth step, but after a fallback or a
-            rotation rebase, where that increment is stale or gone, it starts the next
-            step from the tangent rate dx/dlam at the current state (one factorisation
-            and one solve). In both, a rate given by :meth:`Continuation.set_rate` is used
-            first.
-        fallback: ``descent`` (energy descent) or ``none``.
-        polish: Re-solve record points with tolerances tightened by this factor (1: off).
-        max_fallbacks: Fallbacks allowed per record interval before giving up.
-        local_hops: Before the global fallback, relax only the region where the failed
-            Newton iterate is out of equilibrium (the nodes with the largest residual and
-            everything within this many elements of them), the rest of the network held
-            at the predicted state; then Newton on the whole network. 0 (default)
-            disables it: on the paper network (z 3.7, d 300 nm, 32-40 % strain) the local
-            relaxation converged every time but the following global Newton failed every
-            time, so it only added cost (docs/solver.md).
-        local_fraction: The local region may hold at most this fraction of the nodes.
-        rescue: A descent that stops unconverged with its residual within this factor of
-            Newton's tolerance (LM's energy test at round-off: 7 such stops in the study
-            runs, at 1e-12 to 3e-10 uN, each discarding a descent of up to 54 min) hands
-            its state to Newton; the state is kept if Newton converges and the tangent
-            there is positive definite (one more LDL^T). Measured on the z 5.0, D 100 nm
-            study network at 41.5 -> 42.5 %: Newton converged in 2 iterations from LM's
-            stop at 3e-10 uN, where the run without it had discarded 3,296 s of descent
-            (docs/solver.md). 0: off.
-        check_stability: At every record point count the negative eigenvalues of the
-            tangent (inertia of an LDL^T factorisation); at a saddle (Newton followed an
-            unstable branch, e.g. a straight column past buckling) perturb and descend to a
-            stable state before the point is reported.
-    """
-
-    initial_step: float = 0.01
-    min_step: float = 1e-5
-    max_step: float | None = None
-    grow: float = 1.5
-    easy_iterations: int = 6
-    cut: float = 0.5
-    cycle_cuts: int = 2
-    slow_cuts: int = 2
-    max_snap_step: float | None = 0.01
-    predictor: str = "tangent"
-    fallback: str = "descent"
-    polish: float = 1e-2
-    max_fallbacks: int = 20
-    check_stability: bool = True
-    local_hops: int = 0
-    local_fraction: float = 0.25
-    rescue: float = 1e4
-
-    def __post_init__(self) -> None:
-        if self.predictor not in ("secant", "tangent", "none"):
-            raise InputError("predictor must be secant, tangent or none", field="predictor", value=self.predictor)
-        if self.fallback not in ("descent", "none"):
-            raise InputError("fallback must be descent or none", field="fallback", value=self.fallback)
-        if isinstance(self.rescue, bool) or not (isinstance(self.rescue, (int, float)) and self.rescue >= 0):
-            raise InputError("rescue must be a factor >= 0 (0: off)", field="rescue", value=self.rescue)
 
 
 @dataclass

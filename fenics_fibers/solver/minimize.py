@@ -33,99 +33,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fenics_fibers._mpi import MPI
+from fenics_fibers.solver.options import DescentOptions, DESCENT_METHODS, HANDOVERS  # noqa: F401  (defined there, re-exported)
 from fenics_fibers.problem import StaticProblem
 from fenics_fibers.solver.newton import NewtonOptions, configure_direct_solver, prefixed_ksp, unique_prefix
 
 from petsc4py import PETSc  # noqa: E402
 
 __all__ = ["DescentOptions", "DescentResult", "energy_descent", "negative_eigenvalue_count"]
-
-
-@dataclass
-class DescentOptions:
-    """Options of the energy-descent fallback.
-
-    Args:
-        method: ``inertia`` (default): Newton on the energy with the shift mu chosen from
-            the inertia of an LDL^T factorisation (the smallest of 0, mu_0, 10 mu_0, ...
-            that makes K + mu D positive definite) and an Armijo line search on the
-            energy; ``lm``: Levenberg-Marquardt / pseudo-transient with Nielsen's update
-            of mu from the gain ratio; ``tao`` / ``tao-ntr``: PETSc TAO Newton line
-            search / trust region, for comparison.
-        max_iterations: Accepted plus rejected steps before giving up.
-        mu0: Initial shift relative to the metric D (``lm``, ``qn``, and after a kick off a
-            saddle).
-        shift0: ``inertia``: the first nonzero shift of its ladder 0, shift0, 10 shift0, ...
-            (relative to D). Small, so that a slightly indefinite tangent (after a
-            rotation rebase, on a creeping floppy chain) is not damped by 1e-3 of its
-            diagonal in every soft direction (measured in docs/solver.md).
-        shift_memory: ``inertia``: give the shift ladder a memory. After an iteration whose
-            lowered shift was refused (K + mu/10 D indefinite), the next one starts at the
-            shift that worked instead of trying the lower one again; when K turns
-            indefinite again, the climb starts at a tenth of the largest shift of the last
-            ``SHIFT_MEMORY`` iterations instead of at ``shift0``. Measured (docs/solver.md):
-            10-28 % fewer factorisations on cascades of snaps, none on a buckled column.
-        max_rotation_step: Largest nodal rotation change per step (rad).
-        check_minimum: Check the inertia of K at the end (one LDL^T factorisation).
-        perturbations: How many times to perturb off a saddle.
-        perturbation: Size of the first perturbation, relative to the median element length
-            (each further one is 10 times larger).
-        negative_curvature: When K is indefinite, also try a step along its direction of
-            most negative curvature (inverse iteration with the shifted factorisation) and
-            keep whichever trial has the lower energy.
-        rebase: Move the rotation base with the state once a rotation exceeds
-            ``AUTO_REBASE_ANGLE`` (``inertia``, ``qn`` and ``lm``; not with
-            ``rotation_update = "total"``).
-        handover: The method an ``inertia`` descent hands over to when it stagnates or
-            runs out of iterations (``lm``, ``qn`` or ``none``), from the state it reached.
-        handover_iterations: ``max_iterations`` of the method handed over to (``None``:
-            the same as the ``inertia`` stage's).
-        qn_iterations: Accepted plus rejected steps of the ``qn`` method (each costs a
-            residual and a solve, not a factorisation).
-        qn_memory: Correction pairs kept by ``qn`` (L-BFGS memory).
-        qn_refresh: ``qn`` re-factorises its preconditioner after at most this many steps
-            (earlier after a poor line search).
-    """
-
-    method: str = "inertia"
-    max_iterations: int = 400
-    mu0: float = 1e-3
-    shift0: float = 1e-6
-    shift_memory: bool = False
-    max_rotation_step: float | None = 0.5
-    check_minimum: bool = True
-    perturbations: int = 3
-    perturbation: float = 1e-3
-    negative_curvature: bool = True
-    handover: str = "lm"
-    handover_iterations: int | None = None
-    rebase: bool = True
-    qn_iterations: int = 4000
-    qn_memory: int = 10
-    qn_refresh: int = 20
-
-    def __post_init__(self) -> None:
-        from fenics_fibers.errors import InputError
-
-        if self.method not in DESCENT_METHODS:
-            raise InputError(f"unknown descent method (use {', '.join(DESCENT_METHODS)})", field="descent",
-                             value=self.method)
-        if self.handover not in HANDOVERS:
-            raise InputError(f"unknown hand-over method (use {', '.join(HANDOVERS)})", field="handover",
-                             value=self.handover)
-        for name in ("max_iterations", "handover_iterations"):
-            v = getattr(self, name)
-            if v is None and name == "handover_iterations":
-                continue
-            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
-                raise InputError("expected a positive integer", field=name, value=v)
-        if not isinstance(self.shift_memory, bool):
-            raise InputError("expected true or false", field="shift_memory", value=self.shift_memory)
-
-
-#: Methods of :func:`energy_descent`, and those an ``inertia`` descent can hand over to.
-DESCENT_METHODS = ("inertia", "lm", "qn", "tao", "tao-ntr")
-HANDOVERS = ("lm", "qn", "none")
 
 
 @dataclass

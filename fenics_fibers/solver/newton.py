@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 import fenics_fibers._mpi  # noqa: F401  (MPI before PETSc)
+from fenics_fibers.solver.options import NewtonOptions  # noqa: F401  (defined there, re-exported)
 from fenics_fibers.problem import StaticProblem
 
 from petsc4py import PETSc  # noqa: E402
@@ -37,38 +38,6 @@ if not PETSc.Log.isActive():
 
 __all__ = ["NewtonOptions", "NewtonResult", "NewtonSolver", "configure_direct_solver", "petsc_garbage_cleanup",
            "prefixed_ksp", "unique_prefix"]
-
-
-@dataclass
-class NewtonOptions:
-    """Options of Newton's method.
-
-    Args:
-        max_iterations: Newton iterations before giving up.
-        rtol: Residual tolerance relative to the load scale (largest reaction or load).
-        atol: Absolute floor as a fraction of the largest EA (the force floor is atol * EA in
-            uN); moments use atol * EA * l (uN um).
-        line_search: SNES line search: ``basic``, ``l2`` or ``bt`` (``cp`` is refused: see
-            :data:`fenics_fibers.solver.options.SOLVER_OPTIONS`).
-        max_rotation_step: Largest nodal rotation change per iteration (rad), or None.
-        max_displacement_step: Largest nodal displacement change per iteration (um), or None.
-        lag_jacobian: Refactorise every this many iterations (1: every iteration).
-        linear_solver: ``mumps``, ``superlu_dist`` (direct) or ``gamg`` (GMRES with algebraic
-            multigrid and the rigid-body near-null space, for networks too large to factorise).
-        detect_cycles: Stop early on stagnation or 2-cycles.
-        divergence_factor: Stop when the residual grows by this factor.
-    """
-
-    max_iterations: int = 30
-    rtol: float = 1e-10
-    atol: float = 1e-13
-    line_search: str = "basic"
-    max_rotation_step: float | None = 0.5
-    max_displacement_step: float | None = None
-    lag_jacobian: int = 1
-    linear_solver: str = "mumps"
-    detect_cycles: bool = True
-    divergence_factor: float = 1e8
 
 
 @dataclass

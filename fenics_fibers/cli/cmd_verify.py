@@ -11,12 +11,11 @@ import argparse
 import csv
 import sys
 
-from fenics_fibers.cli import echo, register
+from fenics_fibers.cli.common import echo
 
-__all__: list[str] = []
+__all__ = ["COMMANDS"]
 
 
-@register
 def _add(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "verify", help="check the installation against classical beam solutions (PASS/FAIL table)",
@@ -62,3 +61,7 @@ def _verify(args: argparse.Namespace) -> int:
                 w.writerow([r.case, r.element, r.N, r.value, r.reference, r.error, r.tolerance, r.passed, r.note])
     sys.stdout.flush()
     return 1 if failed else 0
+
+
+#: The commands of this module.
+COMMANDS = (_add,)

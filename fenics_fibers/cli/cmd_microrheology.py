@@ -13,10 +13,10 @@ from __future__ import annotations
 import argparse
 import math
 
-from fenics_fibers.cli import _rank, add_force_option, echo, register, status
+from fenics_fibers.cli.common import add_force_option, echo, rank, status
 from fenics_fibers.errors import InputError
 
-__all__ = ["parse_number"]
+__all__ = ["COMMANDS", "parse_number"]
 
 
 def parse_number(text: str, option: str, *, integer: bool = False, positive: bool = True,
@@ -47,7 +47,6 @@ def parse_number(text: str, option: str, *, integer: bool = False, positive: boo
     return value
 
 
-@register
 def _microrheology_command(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "microrheology", help="optical-tweezers microrheology: G, fold changes, anisotropy (paper Eq. 1)",
@@ -85,7 +84,7 @@ def _microrheology(args: argparse.Namespace) -> int:
     if d > 10:
         raise InputError("must be <= 10", field="--drift-degree", value=d)
     spp = parse_number(args.min_samples_per_period, "--min-samples-per-period", minimum=2.0)
-    if _rank() != 0:  # serial analysis; only rank 0 reads and writes
+    if rank() != 0:  # serial analysis; only rank 0 reads and writes
         return 0
     from fenics_fibers.io.outdir import claim_output
 
@@ -109,3 +108,7 @@ def _microrheology(args: argparse.Namespace) -> int:
         echo(f"{100 * e:6.1f}% {table[(e, 'G_x_Pa')]['mean']:10.4g} {table[(e, 'G_y_Pa')]['mean']:10.4g} "
              + " ".join(cells) + f"  {n}")
     return 0
+
+
+#: The commands of this module.
+COMMANDS = (_microrheology_command,)

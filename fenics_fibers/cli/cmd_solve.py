@@ -1,109 +1,30 @@
-"""Command-line commands of the scenes: ``stretch`` and ``plot``."""
+"""Commands that solve or report: ``stretch``, ``solve`` (scene files), ``study`` and ``plot``."""
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
 
-from fenics_fibers.cli import (add_force_option, add_radius_options, nonzero, positive, radius_from_args,
-                               register, status)
+from fenics_fibers.cli.common import (Progress, add_force_option, add_radius_options, is_root, nonzero, positive,
+                                      radius_from_args, status)
+from fenics_fibers.cli.options import add_solver_flags, solver_from_args
 from fenics_fibers.errors import InputError
 
-__all__: list[str] = []
+__all__ = ["COMMANDS", "add_model_options"]
 
 
-def add_solver_options(p: argparse.ArgumentParser) -> None:
-    """Options shared by the commands that solve."""
-    g = p.add_argument_group("model and solver")
+def add_model_options(p: argparse.ArgumentParser) -> None:
+    """The beam model and material options, and every solver option (:mod:`fenics_fibers.cli.options`)."""
+    g = p.add_argument_group("model")
     g.add_argument("--model", default="reissner", choices=["reissner", "linear", "truss"],
                    help="beam model (default reissner: geometrically exact)")
     g.add_argument("--element", default="P1P1", help="discretisation: P1P1 (default), P2P1, P2P1-q3, ...")
     g.add_argument("--E", type=positive(), default=10.0, help="Young's modulus in MPa (default 10)")
     g.add_argument("--nu", type=float, default=0.3, help="Poisson ratio (default 0.3)")
-    g.add_argument("--rtol", type=positive(), default=1e-10, help="Newton residual tolerance relative to the "
-                   "largest reaction (default 1e-10)")
-    g.add_argument("--max-rotation-step", type=positive(), default=0.5, help="largest nodal rotation per Newton "
-                   "iteration in rad (default 0.5)")
-    g.add_argument("--descent", default="inertia", choices=["inertia", "lm", "qn"],
-                   help="energy descent where Newton cannot follow a snap (default inertia; docs/solver.md)")
-    g.add_argument("--descent-iterations", type=positive(int), default=400, metavar="N",
-                   help="iteration limit of an inertia or lm descent; an inertia descent then hands over "
-                   "to LM, which has 400 (default 400)")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_solver_flags(p)
 
 
-#: option key (fenics_fibers.solver.options) -> command-line option
-_CLI_OPTIONS = {"rtol": "--rtol", "max_rotation_step": "--max-rotation-step", "descent": "--descent",
-                "descent_iterations": "--descent-iterations", "max_iterations": "--descent-iterations"}
-
-
-def _checked(newton, descent):  # noqa: ANN001, ANN202
-    """Check the options the command line built, as a scene's would be, naming the option."""
-    from fenics_fibers.solver.continuation import ContinuationOptions
-    from fenics_fibers.solver.options import check_solver_options
-
-    try:
-        check_solver_options(newton, ContinuationOptions(), descent)
-    except InputError as exc:
-        raise InputError(exc.message, field=_CLI_OPTIONS.get(exc.field, exc.field), value=exc.value) from None
-    return newton, descent
-
-
-def newton_from_args(args: argparse.Namespace):  # noqa: ANN201
-    """NewtonOptions from the shared options (checked: fenics_fibers.solver.options)."""
-    from fenics_fibers.solver.newton import NewtonOptions
-
-    return _checked(NewtonOptions(rtol=args.rtol, max_rotation_step=args.max_rotation_step), None)[0]
-
-
-def descent_from_args(args: argparse.Namespace):  # noqa: ANN201
-    """DescentOptions from the shared options (the LM hand-over keeps the default 400; checked)."""
-    from fenics_fibers.solver.minimize import DescentOptions
-
-    try:
-        d = DescentOptions(method=args.descent, max_iterations=args.descent_iterations,
-                           handover_iterations=400)
-    except InputError as exc:
-        raise InputError(exc.message, field=_CLI_OPTIONS.get(exc.field, exc.field), value=exc.value) from None
-    return _checked(None, d)[1]
-
-
-class Progress:
-    """A rich progress bar on rank 0 (a no-op elsewhere or when disabled)."""
-
-    def __init__(self, total: float, label: str, enabled: bool = True):
-        from fenics_fibers.cli import _rank
-
-        self.enabled = enabled and _rank() == 0
-        if self.enabled:
-            from rich.console import Console
-            from rich.progress import (BarColumn, Progress as RichProgress, TextColumn, TimeElapsedColumn,
-                                       TimeRemainingColumn)
-
-            # on stderr: stdout stays for data; the remaining time assumes the present rate
-            # (snap cascades past ~30 % strain are slower than the smooth start)
-            self._p = RichProgress(TextColumn("[bold]{task.description}"), BarColumn(),
-                                   TextColumn("{task.fields[info]}"), TimeElapsedColumn(),
-                                   TextColumn("eta"), TimeRemainingColumn(), transient=False,
-                                   console=Console(stderr=True))
-            self._task = self._p.add_task(label, total=total, info="")
-
-    def __enter__(self) -> Progress:
-        if self.enabled:
-            self._p.__enter__()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        if self.enabled:
-            self._p.__exit__(*exc)
-
-    def update(self, value: float, info: str) -> None:
-        """Move the bar to ``value``."""
-        if self.enabled:
-            self._p.update(self._task, completed=value, info=info)
-
-
-@register
 def _stretch_command(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("stretch", help="uniaxial tensile test with local stiffness probes",
                        description="Stretch (or, with a negative --max-strain, compress) a network along y, or "
@@ -133,7 +54,7 @@ def _stretch_command(sub: argparse._SubParsersAction) -> None:
                    "the summaries) if it needed no descent, |k/k_tangent - 1| <= TOL and the energy it "
                    "released is <= TOL times its work (default 0.1)")
     p.add_argument("--no-fields", action="store_true", help="do not write VTU fields")
-    add_solver_options(p)
+    add_model_options(p)
     p.add_argument("-o", "--out", required=True, help="output folder")
     p.add_argument("--resume", action="store_true", help="continue a killed run from its checkpoint")
     add_force_option(p)
@@ -147,6 +68,7 @@ def _stretch(args: argparse.Namespace) -> int:
     from fenics_fibers.scenes.probes import ProbeOptions
     from fenics_fibers.scenes.tensile import TensileOptions, TensileTest
 
+    newton, continuation, descent = solver_from_args(args)  # checked before any file is read
     net = read_network(args.network)
     nodes = None
     if args.probe_nodes is not None:
@@ -160,8 +82,8 @@ def _stretch(args: argparse.Namespace) -> int:
     opts = TensileOptions(axis=args.axis, grips=args.grips, held_rotations=args.held_rotations,
                           max_strain=args.max_strain, record_every=args.record_every, model=args.model,
                           element=args.element, E=args.E, nu=args.nu, radius=radius_from_args(args), probes=probes,
-                          fields=not args.no_fields, newton=newton_from_args(args),
-                          descent=descent_from_args(args))
+                          fields=not args.no_fields, check_stability=continuation.check_stability,
+                          newton=newton, continuation=continuation, descent=descent)
     from fenics_fibers.io.outdir import claim_output
 
     test = TensileTest(net, opts, source=args.network)
@@ -184,7 +106,6 @@ def _stretch(args: argparse.Namespace) -> int:
     return 0
 
 
-@register
 def _solve_command(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("solve", help="solve a scene file (any beam structure, TOML)",
                        description="Solve the static problem of a TOML scene file through its load steps; "
@@ -207,7 +128,6 @@ def _solve(args: argparse.Namespace) -> int:
     return 0
 
 
-@register
 def _study_command(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("study", help="run a parameter study (z x diameter x seeds), resumable",
                        description="Run every (z, diameter, seed) tensile test of a study file, spread over the "
@@ -235,7 +155,7 @@ def _study(args: argparse.Namespace) -> int:
         if not (Path(args.out) / "runs").is_dir():
             raise InputError("no runs in this output folder (run the study first)", file=args.out,
                              field="--report-only")
-        if _is_root():
+        if is_root():
             summarize_study(study, args.out)
             done = {r["run"] for r in collect_runs(study, Path(args.out))}
             outcome = [{"run": r.name, "status": "complete" if r.name in done else "not complete (left out)"}
@@ -245,7 +165,7 @@ def _study(args: argparse.Namespace) -> int:
 
         with claim_output(args.out, force=args.force, study=True, inputs=[args.study]):
             outcome = run_study(study, args.out, quiet=args.quiet)
-    if _is_root():
+    if is_root():
         if not args.no_figures:
             try:
                 from fenics_fibers.plotting.study import plot_study
@@ -258,7 +178,6 @@ def _study(args: argparse.Namespace) -> int:
     return 0
 
 
-@register
 def _plot_command(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("plot", help="plot the results of a stretch (matplotlib PNGs)")
     p.add_argument("folder", help="output folder of fenics-fibers stretch")
@@ -268,12 +187,10 @@ def _plot_command(sub: argparse._SubParsersAction) -> None:
 def _plot(args: argparse.Namespace) -> int:
     from fenics_fibers.plotting.curves import plot_stretch
 
-    files = plot_stretch(args.folder) if _is_root() else []
+    files = plot_stretch(args.folder) if is_root() else []
     status("wrote " + ", ".join(str(f) for f in files))
     return 0
 
 
-def _is_root() -> bool:
-    from fenics_fibers.cli import _rank
-
-    return _rank() == 0
+#: The commands of this module, in help order.
+COMMANDS = (_stretch_command, _solve_command, _study_command, _plot_command)
