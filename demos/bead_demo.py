@@ -36,7 +36,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 
 from fenics_fibers._mpi import MPI
-from fenics_fibers.analysis.curves import mean_se
+from fenics_fibers.analysis.statistics import mean_se
 from fenics_fibers.analysis.microrheology import MeasurementKey, Trace, analyse_traces, bead_table
 from fenics_fibers.network import LatticeParameters, generate_network
 from fenics_fibers.plotting.curves import save_figure

@@ -32,11 +32,11 @@ from fenics_fibers.analysis.microrheology import (
     complex_modulus,
     effective_modulus,
     fit_harmonic,
-    mean_sem,
     read_traces,
     summary_table,
     write_traces,
 )
+from fenics_fibers.analysis.statistics import anisotropy, fold_change, mean_se, node_anisotropies
 from fenics_fibers.cli import main
 from fenics_fibers.errors import InputError
 
@@ -280,15 +280,21 @@ def test_fold_change_anisotropy_by_hand():
     check("samples", "", "fold_change_x", 2, 2.208333333333333, 0.4583333333333333)  # same, in decimals
 
 
-def test_mean_sem():
-    n, m, se = mean_sem([1.0, 2.0, 3.0, 4.0])
+def test_mean_se():
+    m, se, n = mean_se([1.0, 2.0, 3.0, 4.0])
     assert (n, m) == (4, 2.5) and se == pytest.approx(math.sqrt(5 / 3) / 2, rel=1e-14)
-    n, m, se = mean_sem([1.0, math.nan, 3.0])
-    assert (n, m, se) == (2, 2.0, 1.0)
-    n, m, se = mean_sem([7.0])
+    assert tuple(mean_se([1.0, math.nan, None, 3.0])) == (2.0, 1.0, 2)
+    m, se, n = mean_se([7.0])
     assert (n, m) == (1, 7.0) and math.isnan(se)
-    n, m, se = mean_sem([])
+    m, se, n = mean_se([])
     assert n == 0 and math.isnan(m) and math.isnan(se)
+
+
+def test_fold_change_and_anisotropy():
+    assert fold_change(3.0, 2.0) == 1.5 and math.isnan(fold_change(3.0, 0.0)) and math.isnan(fold_change(1.0, math.nan))
+    assert anisotropy(4.0, 2.0) == 2.0 and math.isnan(anisotropy(4.0, -1.0)) and math.isnan(anisotropy(math.nan, 1.0))
+    ani = node_anisotropies({(1, "x"): 2.0, (1, "y"): 6.0, (2, "y"): 1.0, (3, "x"): 0.0, (3, "y"): 1.0})
+    assert ani == {1: 3.0}  # node 2 has no x, node 3 no positive x
 
 
 def test_duplicate_measurement_rejected():

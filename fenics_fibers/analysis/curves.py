@@ -16,7 +16,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["critical_strain", "finite_difference_modulus", "probe_summary", "is_nonlinear_probe", "mean_se"]
+from fenics_fibers.analysis.statistics import mean_se, node_anisotropies
+
+__all__ = ["critical_strain", "finite_difference_modulus", "probe_summary", "is_nonlinear_probe"]
 
 
 def critical_strain(rows: Sequence[dict], key: str = "Us_over_Ub") -> float | None:
@@ -48,15 +50,6 @@ def finite_difference_modulus(rows: list[dict]) -> None:
     k = np.gradient(s, e, edge_order=2 if len(rows) > 2 else 1)
     for r, v in zip(rows, k):
         r["modulus_fd_MPa"] = float(v)
-
-
-def mean_se(values: Sequence[float]) -> tuple[float, float, int]:
-    """Mean, standard error of the mean (ddof = 1) and count of the finite values."""
-    v = np.asarray([x for x in values if x is not None and np.isfinite(x)], dtype=np.float64)
-    if len(v) == 0:
-        return float("nan"), float("nan"), 0
-    se = float(np.std(v, ddof=1) / np.sqrt(len(v))) if len(v) > 1 else float("nan")
-    return float(np.mean(v)), se, len(v)
 
 
 def is_nonlinear_probe(row: dict) -> bool:
@@ -113,9 +106,8 @@ def probe_summary(probe_rows: Sequence[dict]) -> list[dict]:
                 out.append({"strain": strain, "method": method, "quantity": q, "mean": m, "se": se, "n": n,
                             "excluded": n_out})
         if "x" in dirs and "y" in dirs:
-            nodes = sorted({node for node, _ in vals} | {node for node, _ in gone})
-            ani = [vals[(n, "y")][1] / vals[(n, "x")][1] for n in nodes if (n, "x") in vals and (n, "y") in vals]
-            m, se, n = mean_se(ani)
+            ani = node_anisotropies({key: v[1] for key, v in vals.items()})
+            m, se, n = mean_se(ani.values())
             out.append({"strain": strain, "method": method, "quantity": "anisotropy_yx", "mean": m, "se": se, "n": n,
                         "excluded": len({node for node, _ in gone})})
     return out

@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 
+from fenics_fibers.analysis.statistics import anisotropy, fold_change, mean_se
 from fenics_fibers.errors import InputError
 from fenics_fibers.io.atomic import atomic_path, ensure_dir, write_text
 
@@ -70,7 +71,6 @@ __all__ = [
     "read_traces",
     "write_traces",
     "bead_table",
-    "mean_sem",
     "summary_table",
     "write_csv",
     "plot_summary",
@@ -733,35 +733,14 @@ def bead_table(measurements: Iterable[MeasurementResult | Mapping[str, Any]]) ->
             if not math.isnan(val) and not ref > 0:
                 why = "no strain-0 measurement" if math.isnan(ref) else f"G at strain 0 = {ref:.3g} Pa"
                 missing.append(f"sample {s!r} bead {b!r} {d} ({why})")
-            row[f"fold_change_{d}"] = val / ref if ref > 0 else math.nan
-        row["anisotropy_yx"] = row["fold_change_y"] / row["fold_change_x"] \
-            if row["fold_change_x"] > 0 and not math.isnan(row["fold_change_y"]) else math.nan
+            row[f"fold_change_{d}"] = fold_change(val, ref)
+        row["anisotropy_yx"] = anisotropy(row["fold_change_y"], row["fold_change_x"])
         out.append(row)
     if missing:
         uniq = list(dict.fromkeys(missing))
         warnings.warn(f"{len(uniq)} bead/direction series have no usable reference at strain 0, "
                       f"e.g. {uniq[0]}; their fold changes are NaN", stacklevel=2)
     return out
-
-
-def mean_sem(values: npt.ArrayLike) -> tuple[int, float, float]:
-    """Count, mean and standard error of the mean of the finite values (NaN are skipped).
-
-    Args:
-        values: Numbers (any unit).
-
-    Returns:
-        ``(n, mean, sem)`` with ``sem = std(ddof=1) / sqrt(n)``; mean is NaN for n = 0 and
-        sem is NaN for n < 2. Same unit as the values.
-    """
-    v = np.asarray(values, dtype=float).ravel()
-    v = v[np.isfinite(v)]
-    n = int(v.size)
-    if n == 0:
-        return 0, math.nan, math.nan
-    mean = float(v.mean())
-    sem = float(v.std(ddof=1) / math.sqrt(n)) if n >= 2 else math.nan
-    return n, mean, sem
 
 
 def summary_table(beads: Iterable[Mapping[str, Any]],
@@ -791,15 +770,15 @@ def summary_table(beads: Iterable[Mapping[str, Any]],
                 vals = [float(r[q]) for r in at if str(r["sample"]) == s]
                 if not vals:
                     continue
-                n, m, se = mean_sem(vals)
+                m, se, n = mean_se(vals)
                 out.append({"level": "sample", "sample": s, "strain": e, "quantity": q, "n": n, "mean": m,
                             "sem": se})
                 if n:
                     per_sample.append(m)
-            n, m, se = mean_sem(per_sample)
+            m, se, n = mean_se(per_sample)
             out.append({"level": "samples", "sample": "", "strain": e, "quantity": q, "n": n, "mean": m,
                         "sem": se})
-            n, m, se = mean_sem([float(r[q]) for r in at])
+            m, se, n = mean_se([float(r[q]) for r in at])
             out.append({"level": "beads", "sample": "", "strain": e, "quantity": q, "n": n, "mean": m,
                         "sem": se})
     return out

@@ -21,7 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from fenics_fibers.analysis.curves import critical_strain, is_nonlinear_probe, mean_se
+from fenics_fibers.analysis.curves import critical_strain, is_nonlinear_probe
+from fenics_fibers.analysis.statistics import fold_change, mean_se, node_anisotropies
 from fenics_fibers.io.results import ResultFolder, read_csv
 
 __all__ = ["summarize_study", "collect_runs"]
@@ -78,17 +79,15 @@ def summarize_study(study: Any, out: str | Path) -> dict[str, int]:
     for e in eps_rows:
         by[(e["z"], e["diameter_um"])].append(np.nan if e["eps_cr"] is None else e["eps_cr"])
     folder.write_csv("eps_cr_mean.csv", [
-        {"z": z, "diameter_um": d, "mean": mean_se(v)[0], "se": mean_se(v)[1], "n": mean_se(v)[2],
-         "runs": len(v)} for (z, d), v in sorted(by.items())])
+        {"z": z, "diameter_um": d, **mean_se(v)._asdict(), "runs": len(v)} for (z, d), v in sorted(by.items())])
     # global stiffening K(eps)/K(0)
     gs = defaultdict(list)
     for r in runs:
         k0 = _f(r["global"][0]["modulus_MPa"]) if r["global"] else float("nan")
         for row in r["global"]:
-            gs[(r["z"], r["diameter"], _f(row["strain"]))].append(_f(row["modulus_MPa"]) / k0)
+            gs[(r["z"], r["diameter"], _f(row["strain"]))].append(fold_change(_f(row["modulus_MPa"]), k0))
     folder.write_csv("global_stiffening.csv", [
-        {"z": z, "diameter_um": d, "strain": s, "mean": mean_se(v)[0], "se": mean_se(v)[1], "n": mean_se(v)[2]}
-        for (z, d, s), v in sorted(gs.items())])
+        {"z": z, "diameter_um": d, "strain": s, **mean_se(v)._asdict()} for (z, d, s), v in sorted(gs.items())])
     # local stiffening: pool the probe nodes of all seeds
     fc = defaultdict(list)
     ani = defaultdict(list)
@@ -101,10 +100,7 @@ def summarize_study(study: Any, out: str | Path) -> dict[str, int]:
             fc[key + (row["direction"],)].append(_f(row["fold_change"]))
             per[key][(row["node"], row["direction"])] = _f(row["fold_change"])
         for key, vals in per.items():
-            nodes = {n for n, _ in vals}
-            for n in nodes:
-                if (n, "x") in vals and (n, "y") in vals:
-                    ani[key].append(vals[(n, "y")] / vals[(n, "x")])
+            ani[key] += node_anisotropies(vals).values()
     local = []
     for (z, d, s, m, direction), v in sorted(fc.items()):
         mu, se, n = mean_se(v)

@@ -66,7 +66,8 @@ from typing import Any
 
 import numpy as np
 
-from fenics_fibers.analysis.curves import is_nonlinear_probe, mean_se
+from fenics_fibers.analysis.curves import is_nonlinear_probe
+from fenics_fibers.analysis.statistics import mean_se, node_anisotropies
 from fenics_fibers.io.atomic import ensure_dir, write_text
 from fenics_fibers.io.results import ResultFolder, read_csv, read_pvd
 from fenics_fibers.plotting.curves import save_figure
@@ -526,11 +527,8 @@ def _node_anisotropy(ctx: _Ctx, z: float, d: float, method: str) -> dict[float, 
         per[(r["run"], r["seed"], _key(r["strain"]))][(int(r["node"]), r["direction"])] = r["fold_change"]
     out: dict[float, list[dict]] = defaultdict(list)
     for (run, seed, s), vals in sorted(per.items()):
-        for n in sorted({n for n, _ in vals}):
-            if (n, "x") in vals and (n, "y") in vals:
-                a = vals[(n, "y")] / vals[(n, "x")]
-                if np.isfinite(a):
-                    out[s].append({"run": run, "seed": seed, "node": n, "anisotropy_yx": a})
+        for n, a in node_anisotropies(vals).items():
+            out[s].append({"run": run, "seed": seed, "node": n, "anisotropy_yx": a})
     return out
 
 

@@ -41,6 +41,7 @@ import numpy as np
 
 from fenics_fibers._mpi import MPI
 from fenics_fibers.analysis.curves import critical_strain, finite_difference_modulus, probe_summary
+from fenics_fibers.analysis.statistics import fold_change
 from fenics_fibers.errors import FibersError, InputError
 from fenics_fibers.io.results import ResultFolder, package_versions, rank_agreement
 from fenics_fibers.mesh import create_network_mesh
@@ -434,7 +435,7 @@ class TensileTest:
                 key = (r[who], r["direction"], r["method"])
                 if key not in first:
                     first[key] = r["k_uN_per_um"]
-                r["fold_change"] = r["k_uN_per_um"] / first[key]
+                r["fold_change"] = fold_change(r["k_uN_per_um"], first[key])
 
     # ------------------------------------------------------------- checkpoint
     def _fingerprint(self, options: TensileOptions | None = None, schedule: bool = True) -> str:
