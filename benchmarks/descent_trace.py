@@ -39,7 +39,7 @@ import fenics_fibers._mpi  # noqa: E402,F401  (MPI first)
 from fenics_fibers._mpi import MPI  # noqa: E402
 from fenics_fibers.io.atomic import write_text  # noqa: E402
 from fenics_fibers.scenes.tensile import TensileTest  # noqa: E402
-from fenics_fibers.solver import minimize  # noqa: E402
+from fenics_fibers.solver import descent_core  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
@@ -90,11 +90,11 @@ def main(argv: list[str] | None = None) -> int:
                      "max_rotation": s.max_rotation(), "stress_MPa": test.axial_force() / test.area,
                      "U_stretch": e["stretch"], "U_bend": e["bending"]})
 
-    minimize.MONITOR = monitor
+    descent_core.MONITOR = monitor
     try:
         test.run(run, resume=True)
     finally:
-        minimize.MONITOR = None
+        descent_core.MONITOR = None
         test.close()
     if comm.rank == 0 and rows:
         buf = io.StringIO()

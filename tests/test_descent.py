@@ -308,17 +308,17 @@ def test_shift_memory_holds_a_refused_shift_and_climbs_from_the_recent_ones(monk
     starts at the shift that worked, and every climb starts at a tenth of the largest shift
     of the last ``SHIFT_MEMORY`` iterations (never below ``shift0``); the column still ends
     on its buckled branch, certified stable."""
-    import fenics_fibers.solver.minimize as m
+    import fenics_fibers.solver.descent_core as m
 
     calls = []  # (first shift tried, start of a climb from K, shift taken, factorisations)
-    orig = m._shifted_factorization
+    orig = m.shifted_factorization
 
     def traced(A, B, D, mu, mu0, prefix, comm, ksp=None):  # noqa: ANN001, ANN202
         out = orig(A, B, D, mu, mu0, prefix, comm, ksp)
         calls.append((mu, mu0, out[1], out[3]))
         return out
 
-    monkeypatch.setattr(m, "_shifted_factorization", traced)
+    monkeypatch.setattr(m, "shifted_factorization", traced)
     o = DescentOptions(shift_memory=True)
     cont, problem, net = _column_past_buckling(o)
     try:

@@ -148,8 +148,8 @@ class DescentOptions:
             the inertia of an LDL^T factorisation (the smallest of 0, mu_0, 10 mu_0, ...
             that makes K + mu D positive definite) and an Armijo line search on the
             energy; ``lm``: Levenberg-Marquardt / pseudo-transient with Nielsen's update
-            of mu from the gain ratio; ``tao`` / ``tao-ntr``: PETSc TAO Newton line
-            search / trust region, for comparison.
+            of mu from the gain ratio; ``qn``: L-BFGS preconditioned by a lagged LDL^T
+            factorisation (docs/solver.md compares them).
         max_iterations: Accepted plus rejected steps before giving up.
         mu0: Initial shift relative to the metric D (``lm``, ``qn``, and after a kick off a
             saddle).
@@ -222,7 +222,7 @@ class DescentOptions:
 
 
 #: Methods of :func:`energy_descent`, and those an ``inertia`` descent can hand over to.
-DESCENT_METHODS = ("inertia", "lm", "qn", "tao", "tao-ntr")
+DESCENT_METHODS = ("inertia", "lm", "qn")
 HANDOVERS = ("lm", "qn", "none")
 
 
