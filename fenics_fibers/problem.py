@@ -71,6 +71,10 @@ class Constraint:
         hold: If True, ``value`` is added to the values the unknown has when the
             problem is created (or at :meth:`StaticProblem.hold_current`): "fixed at the
             current position".
+        field: Values that differ from node to node, instead of ``value``: a function
+            ``field(lam, x)`` of the load parameter and the reference coordinates ``x``
+            (n, 3) of the constrained nodes (um) that returns an (n, len(components))
+            array (um or rad), e.g. a radial motion about a centre.
     """
 
     group: str
@@ -78,10 +82,29 @@ class Constraint:
     value: Value = 0.0
     nodes: npt.NDArray[np.int64] | None = None
     hold: bool = False
+    field: Callable[[float, npt.NDArray[np.float64]], npt.ArrayLike] | None = None
 
     def value_at(self, lam: float) -> float:
-        """Prescribed value at load parameter ``lam``."""
+        """Prescribed value at load parameter ``lam`` (the same on every node)."""
         return float(self.value(lam)) if callable(self.value) else float(self.value)
+
+    def values_at(self, lam: float, x: npt.NDArray[np.float64]) -> npt.NDArray[np.float64]:
+        """Prescribed values at ``lam`` on nodes at reference coordinates ``x`` (n, 3).
+
+        Returns:
+            (n, len(components)) values (um or rad).
+
+        Raises:
+            InputError: ``field`` returned another shape or a non-finite value.
+        """
+        k = len(self.components)
+        if self.field is None:
+            return np.full((len(x), k), self.value_at(lam))
+        out = np.asarray(self.field(lam, x), dtype=np.float64).reshape(len(x), -1) if len(x) else np.zeros((0, k))
+        if out.shape != (len(x), k) or not np.isfinite(out).all():
+            raise InputError(f"a constraint field must return finite values of shape ({len(x)}, {k})",
+                             field=f"constraint {self.group!r}", value=out.shape)
+        return out
 
 
 @dataclass
@@ -113,6 +136,8 @@ class _BC:
     component: int
     dofs: npt.NDArray[np.int32]  # local dofs (owned and ghost)
     owned_dofs: npt.NDArray[np.int32]
+    column: int = 0  # position of the component in constraint.components
+    coords: npt.NDArray[np.float64] | None = None  # reference coordinates of the dofs' nodes (um)
 
 
 @dataclass(frozen=True)
@@ -223,10 +248,11 @@ class StaticProblem:
             nodes = self._nodes_of(con.group, con.nodes)
             verts = nm.node_vertex(nodes)
             verts = np.sort(verts[verts >= 0]).astype(np.int32)
-            for comp in con.components:
+            coords = net.nodes[nm.vertex_node[verts]] if con.field is not None else None
+            for k, comp in enumerate(con.components):
                 c = component_index(comp)
                 dofs = system.vertex_dofs[verts, c].astype(np.int32)
-                self._bcs.append(_BC(con, c, dofs, dofs[dofs < nown]))
+                self._bcs.append(_BC(con, c, dofs, dofs[dofs < nown], k, coords))
         if not system.has_rotations:  # truss: rotations are not unknowns
             for c in range(3, 6):
                 dofs = np.unique(np.asarray(system.component_space(c).dofmap.list).ravel()).astype(np.int32)
@@ -297,7 +323,16 @@ class StaticProblem:
         Every value is computed before anything changes, so a value function that raises
         (e.g. a scene expression outside its domain) leaves the problem at its old load.
         """
-        values = [b.constraint.value_at(lam) for b in self._bcs]
+        fields: dict[int, npt.NDArray[np.float64]] = {}  # one evaluation per field constraint
+        values = []
+        for b in self._bcs:
+            con = b.constraint
+            if con.field is None:
+                values.append(con.value_at(lam))
+                continue
+            if id(con) not in fields:
+                fields[id(con)] = con.values_at(lam, b.coords)
+            values.append(fields[id(con)][:, b.column])
         fext = self.external_force(lam)
         self.lam = float(lam)
         g = self._g

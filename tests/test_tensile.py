@@ -433,7 +433,7 @@ def test_resume_accepts_other_solver_settings_but_not_other_physics(tmp_path):
 def test_resume_trims_the_step_log_to_the_checkpoint(tmp_path, sign):
     """Attempts after the checkpoint's record and a line torn by a kill are dropped, in
     tension and in compression."""
-    from fenics_fibers.scenes.tensile import _trim_step_log
+    from fenics_fibers.scenes.runner import _trim_step_log
 
     log = tmp_path / "steps.jsonl"
     entries = [(0.0, 0.05), (0.05, 0.1), (0.1, 0.1), (0.1, 0.125)]

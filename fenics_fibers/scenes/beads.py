@@ -41,6 +41,7 @@ import numpy.typing as npt
 
 from fenics_fibers._mpi import MPI
 from fenics_fibers.errors import InputError
+from fenics_fibers.network.inclusions import nodes_in_sphere, sphere_crossings, split_at_spheres
 from fenics_fibers.network.model import Network
 from fenics_fibers.physics.rotations import np_tangent_operator
 from fenics_fibers.problem import Constraint, StaticProblem
@@ -104,18 +105,6 @@ class BeadOptions:
         return self.count > 0 or bool(self.centres)
 
 
-def _intersections(p0: npt.NDArray, p1: npt.NDArray, c: npt.NDArray, a: float) -> list[float]:
-    """Parameters t in (0, 1) where the segment p0 + t (p1 - p0) meets the sphere |x - c| = a."""
-    d = p1 - p0
-    f = p0 - c
-    A, B, C = d @ d, 2 * f @ d, f @ f - a * a
-    disc = B * B - 4 * A * C
-    if disc <= 0:
-        return []
-    r = np.sqrt(disc)
-    return [t for t in ((-B - r) / (2 * A), (-B + r) / (2 * A)) if 1e-6 < t < 1 - 1e-6]
-
-
 def insert_beads(network: Network, centres: npt.ArrayLike, radius: float
                  ) -> tuple[Network, list[npt.NDArray[np.int64]]]:
     """Split the elements crossing each bead surface and collect the bead nodes.
@@ -129,44 +118,9 @@ def insert_beads(network: Network, centres: npt.ArrayLike, radius: float
         ``(network, bead_nodes)``: the network with new nodes appended (old node indices
         unchanged, sub-elements in chain order) and the nodes inside or on each bead.
     """
-    from fenics_fibers.network.generate import DECIMALS
-
     centres = np.atleast_2d(np.asarray(centres, dtype=np.float64))
-    x = network.nodes
-    splits: dict[int, list[float]] = {}
-    for c in centres:
-        # candidate elements: any end within radius + element length of the centre
-        d0 = np.linalg.norm(x[network.elements[:, 0]] - c, axis=1)
-        near = np.nonzero(d0 <= radius + network.element_length + 1e-9)[0]
-        for e in near:
-            p0, p1 = x[network.elements[e]]
-            ts = _intersections(p0, p1, c, radius)
-            if ts:
-                splits.setdefault(int(e), []).extend(ts)
-    new_nodes = []
-    elements, element_fiber = [], []
-    n = network.num_nodes
-    for e, (a, b) in enumerate(network.elements):
-        if e not in splits:
-            elements.append((a, b))
-            element_fiber.append(network.element_fiber[e])
-            continue
-        ts = sorted(set(splits[e]))
-        chain = [int(a)]
-        for t in ts:
-            new_nodes.append(np.round(x[a] + t * (x[b] - x[a]), DECIMALS))
-            chain.append(n + len(new_nodes) - 1)
-        chain.append(int(b))
-        for u, v in zip(chain[:-1], chain[1:]):
-            elements.append((u, v))
-            element_fiber.append(network.element_fiber[e])
-    nodes = np.concatenate([x, np.array(new_nodes).reshape(-1, 3)])
-    net = Network(nodes=nodes, elements=np.array(elements, dtype=np.int64),
-                  element_fiber=np.array(element_fiber, dtype=np.int64), fiber_radius=network.fiber_radius.copy(),
-                  box=network.box.copy(), groups={k: v.copy() for k, v in network.groups.items()},
-                  metadata={**network.metadata, "beads": {"centres": centres.tolist(), "radius": radius}})
-    bead_nodes = [np.nonzero(np.linalg.norm(nodes - c, axis=1) <= radius * (1 + 1e-9))[0] for c in centres]
-    return net, bead_nodes
+    net = split_at_spheres(network, centres, radius, "beads")
+    return net, [nodes_in_sphere(net, c, radius) for c in centres]
 
 
 def choose_bead_centres(network: Network, count: int, radius: float, seed: int = 0, region: float = 0.4,
@@ -203,7 +157,7 @@ def choose_bead_centres(network: Network, count: int, radius: float, seed: int =
             continue
         d0 = np.linalg.norm(x[network.elements[:, 0]] - c, axis=1)
         near = np.nonzero(d0 <= radius + network.element_length + 1e-9)[0]
-        crossing = sum(1 for e in near if _intersections(*x[network.elements[e]], c, radius))
+        crossing = sum(1 for e in near if sphere_crossings(*x[network.elements[e]], c, radius))
         if crossing >= min_fibers:
             chosen.append(c)
     if len(chosen) < count:

@@ -32,9 +32,7 @@ from __future__ import annotations
 import hashlib
 import json
 import time
-from collections.abc import Callable
 from dataclasses import asdict, dataclass, field, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -42,21 +40,18 @@ import numpy as np
 from fenics_fibers._mpi import MPI
 from fenics_fibers.analysis.curves import critical_strain, finite_difference_modulus, probe_summary
 from fenics_fibers.analysis.statistics import fold_change
-from fenics_fibers.errors import FibersError, InputError
-from fenics_fibers.io.results import ResultFolder, package_versions, rank_agreement
-from fenics_fibers.mesh import create_network_mesh
+from fenics_fibers.errors import InputError
+from fenics_fibers.io.results import ResultFolder
 from fenics_fibers.network.model import Network
-from fenics_fibers.network.stats import fiber_vectors, nematic_order, network_statistics
+from fenics_fibers.network.stats import fiber_vectors, nematic_order
 from fenics_fibers.network.validate import require_groups, require_path
-from fenics_fibers.physics.beam import BeamSystem, Discretisation
-from fenics_fibers.physics.material import Material
-from fenics_fibers.problem import Constraint, StaticProblem
+from fenics_fibers.problem import Constraint
 from fenics_fibers.scenes.beads import BeadOptions, BeadProbes, choose_bead_centres, insert_beads
 from fenics_fibers.scenes.probes import LocalProbes, ProbeOptions
-from fenics_fibers.solver.continuation import Continuation, ContinuationOptions, SnapEvent
+from fenics_fibers.scenes.runner import RecordedRun
+from fenics_fibers.solver.continuation import ContinuationOptions
 from fenics_fibers.solver.minimize import DescentOptions
-from fenics_fibers.solver.newton import NewtonOptions, petsc_garbage_cleanup
-from fenics_fibers.solver.state import gather_dof_vector, gather_state, scatter_dof_vector, scatter_state
+from fenics_fibers.solver.newton import NewtonOptions
 from fenics_fibers.solver.tangent import Tangent
 
 __all__ = ["TensileOptions", "TensileTest", "GLOBAL_COLUMNS", "PROBE_COLUMNS", "record_strains"]
@@ -221,41 +216,7 @@ def check_truss_rigidity(network: Network, source: object = None) -> None:
             "resist through fiber bending: use --model reissner or linear")
 
 
-def _trim_step_log(path: Path, strain: float, lines: int | None = None) -> None:
-    """Drop the solver attempts logged after the checkpoint at ``strain`` (a run killed
-    between checkpoints logs steps that its resume redoes).
-
-    Args:
-        path: The run's ``steps.jsonl``.
-        strain: Strain of the checkpoint's last record (negative in compression). Steps
-            never pass a record, so every attempt made before it ends at most this far
-            from 0.
-        lines: Lines the log had when the checkpoint was written (checkpoints since
-            2026-12-17; needed for one written between records, where attempts past
-            its strain were made before it); keeps exactly those.
-    """
-    if not path.exists():
-        return
-    text = path.read_text().splitlines(keepends=True)
-    if lines is not None:
-        keep = [line for line in text[:lines] if line.endswith("\n")]
-        if keep != text:
-            path.write_text("".join(keep))
-        return
-    sign = 1.0 if strain >= 0 else -1.0
-
-    def before(line: str) -> bool:
-        try:
-            return sign * float(json.loads(line)["lam_to"]) <= abs(strain) + 1e-12
-        except (ValueError, KeyError, TypeError):  # a line torn by a kill while it was written
-            return False
-
-    keep = [line if line.endswith("\n") else line + "\n" for line in text if before(line)]
-    if keep != text:
-        path.write_text("".join(keep))
-
-
-class TensileTest:
+class TensileTest(RecordedRun):
     """A uniaxial tensile test of a network.
 
     Args:
@@ -270,7 +231,7 @@ class TensileTest:
                  source: str | None = None, energy=None):  # noqa: ANN001
         self.options = o = options or TensileOptions()
         self.source = source
-        self.strains = o.record_points()
+        self.strains = self.records = o.record_points()
         self.axis, self.base, self.loaded = AXES[o.axis]
         require_groups(network, (self.base, self.loaded), source)
         require_path(network, self.base, self.loaded, source)
@@ -288,27 +249,17 @@ class TensileTest:
             network, self.bead_nodes = insert_beads(network, centres, b.radius)
             self.bead_centres = centres
         self.network = network
-        self.comm = comm
-        from fenics_fibers.budget import check_network_size
-
-        check_network_size(network.num_nodes, o.element, file=source)
         a = self.axis
         self.L = float(network.size[a])
+        self.work_scale = self.L  # the top face moves by L per unit strain
         self.area = float(np.prod([network.size[i] for i in range(3) if i != a]))
-        self.nm = create_network_mesh(network, comm)
-        extra = {} if energy is None else {"energy": energy}
-        self.system = BeamSystem(self.nm, model=o.model, material=Material(o.E, o.nu),
-                                 discretisation=Discretisation.parse(o.element), rotation_update=o.rotation_update,
-                                 rotation_interpolation=o.rotation_interpolation, **extra)
         self.supports = self._supports()
         L, comp = self.L, ["ux", "uy", "uz"][self.axis]
         loaded = [Constraint(self.loaded, [comp], lambda lam: lam * L)]
         if o.grips == "clamped":
             loaded.append(Constraint(self.loaded, [c for c in ("ux", "uy", "uz") if c != comp]))
-        self.problem = StaticProblem(self.system, self.supports + loaded)
         o.continuation.check_stability = o.check_stability
-        self.continuation = Continuation(self.problem, o.newton, o.continuation, descent=o.descent,
-                                         work_of=lambda: self.axial_force() * L)
+        self.build(network, self.supports + loaded, comm, energy=energy)
         self.probes = None
         if o.probes.count > 0 or o.probes.nodes is not None:
             popt = o.probes
@@ -323,18 +274,20 @@ class TensileTest:
         if self.bead_nodes:
             self.beads = BeadProbes(self.problem, self.supports, self.bead_nodes, o.beads.radius, o.beads, o.newton,
                                     base=self.base)
-        self.rows: list[dict] = []
         self.probe_rows: list[dict] = []
         self.bead_rows: list[dict] = []
-        self._work = 0.0
-        self._last_force = 0.0
-        self._last_lam = 0.0
-        self._work_points: list[tuple[float, float]] = [(0.0, 0.0)]
-        self.timings = {"stretch": 0.0, "probes": 0.0, "records": 0.0}
+
+    field_stem = "stretch"
+    schedule_key = "max_strain"
+    load_timer = "stretch"
 
     def axial_force(self) -> float:
         """Reaction on the loaded face along the axis at the last residual (uN)."""
         return float(self.problem.reactions(self.loaded)[self.axis])
+
+    def driving_force(self) -> float:
+        """The axial force (uN): its work over the strain, times L, is the work of the test."""
+        return self.axial_force()
 
     def _supports(self) -> list[Constraint]:
         """Base face held along the axis, plus two pins for the three rigid motions left.
@@ -369,27 +322,6 @@ class TensileTest:
                 Constraint("pinA", [names[b], names[c]], nodes=np.array([pa])),
                 Constraint("pinB", [names[c]], nodes=np.array([pb]))] + held
 
-    # ----------------------------------------------------------------- record
-    def _on_step(self, lam: float) -> None:
-        """Accumulate the work of the top reaction over converged steps.
-
-        The force is integrated over each step with the parabola through the last three
-        converged points (the trapezoid on the first step), so the work is accurate to
-        third order in the step size. Across a snap-through the released energy is not
-        in U: work - U is then the energy dissipated by the snaps.
-        """
-        f = self.axial_force()
-        pts = self._work_points + [(lam, f)]
-        if len(pts) >= 3:
-            (a, fa), (b, fb), (c, fc) = pts[-3:]
-            coef = np.polyfit([a - b, 0.0, c - b], [fa, fb, fc], 2)
-            prim = np.polyint(coef)
-            inc = np.polyval(prim, c - b) - np.polyval(prim, 0.0)
-        else:
-            inc = 0.5 * (f + self._last_force) * (lam - self._last_lam)
-        self._work += inc * self.L
-        self._work_points = pts[-2:]
-        self._last_force, self._last_lam = f, lam
 
     def _record(self, strain: float, t_start: float, counts0: dict) -> dict:
         p, s, net = self.problem, self.system, self.network
@@ -427,6 +359,29 @@ class TensileTest:
             "wall_time_s": time.perf_counter() - t_start,
         }
         return row
+
+    def _measure(self, strain: float, row: dict) -> None:
+        """Probes and beads at a record, and the fold changes against the first record."""
+        if self.probes is not None:
+            for r in self.probes.measure():
+                self.probe_rows.append({"strain": strain, **r, "fold_change": float("nan")})
+            row["factorizations"] += self.probes.factorizations
+            self.probes.factorizations = 0
+        if self.beads is not None:
+            for r in self.beads.measure():
+                self.bead_rows.append({"strain": strain, **r, "fold_change": float("nan")})
+            row["factorizations"] += self.beads.factorizations
+            self.beads.factorizations = 0
+        self._fold_changes()
+
+    def _after_record(self) -> None:
+        finite_difference_modulus(self.rows)
+
+    def _extra_tables(self) -> dict[str, list]:
+        return {"probe_rows": self.probe_rows, "bead_rows": self.bead_rows}
+
+    def _restore_tables(self, meta: dict) -> None:
+        self.probe_rows, self.bead_rows = meta["probe_rows"], meta["bead_rows"]
 
     def _fold_changes(self) -> None:
         for rows, who in ((self.probe_rows, "node"), (self.bead_rows, "bead")):
@@ -490,184 +445,11 @@ class TensileTest:
         return any(meta["fingerprint"] == self._fingerprint(replace(self.options, max_strain=m, strains=None))
                    for m in candidates)
 
-    def _save(self, out: ResultFolder, next_index: int, partial: dict | None = None) -> None:
-        """Write checkpoint.npz: the state, the continuation's state and the tables so far.
 
-        Args:
-            out: The run's folder.
-            next_index: Index of the next record to make.
-            partial: For a checkpoint between records: ``{"lam", "elapsed", "counts0"}``
-                (the state's strain, the wall time (s) spent on the record interval so
-                far, the counters at its start); None at a record.
-        """
-        state = gather_state(self.problem)
-        cstate = self.continuation.get_state()
-        arrays = {f"state_{k}": v for k, v in state.items()}
-        for name in ("last_increment", "rate"):
-            vec = cstate.pop(name)
-            if vec is not None:
-                arrays.update({f"{name}_{k}": v for k, v in gather_dof_vector(self.system, vec).items()})
-        meta = {"next_index": next_index, "fingerprint": self._fingerprint(),
-                "fingerprint2": self._fingerprint(schedule=False), "continuation": cstate,
-                "work": self._work, "last_force": self._last_force, "last_lam": self._last_lam,
-                "work_points": self._work_points,
-                "rows": self.rows, "probe_rows": self.probe_rows, "bead_rows": self.bead_rows,
-                "timings": self.timings,
-                "fields": self._fields, "snaps": [asdict(sn) for sn in self.continuation.snaps],
-                "partial": partial, "log_lines": self._log_lines(out)}
-        arrays["meta"] = np.array(json.dumps(meta, default=float))
-        out.save_npz("checkpoint.npz", arrays)
 
-    def _log_lines(self, out: ResultFolder) -> int | None:
-        """Complete lines of steps.jsonl now (the same on every rank)."""
-        n = None
-        if out.root:
-            path = out.file("steps.jsonl")
-            n = sum(1 for line in path.read_text().splitlines(keepends=True) if line.endswith("\n")) \
-                if path.exists() else 0
-        return self.comm.bcast(n, root=0)
 
-    def _load(self, out: ResultFolder) -> int:
-        data = out.load_npz("checkpoint.npz")
-        meta = json.loads(str(data["meta"]))
-        try:
-            previous = out.read_json("meta.json").get("options", {}).get("max_strain")
-        except (OSError, ValueError):
-            previous = None
-        if not self._compatible(meta, previous):
-            raise InputError("the checkpoint was written for another network or other options; "
-                             "run without --resume into a new folder", file=out.file("checkpoint.npz"),
-                             field="fingerprint", value=meta["fingerprint"])
-        scatter_state(self.problem, {k[6:]: v for k, v in data.items() if k.startswith("state_")},
-                      source=out.file("checkpoint.npz"))
-        cstate = meta["continuation"]
-        for name in ("last_increment", "rate"):
-            vec = {k[len(name) + 1:]: v for k, v in data.items() if k.startswith(name + "_")}
-            cstate[name] = scatter_dof_vector(self.system, vec) if vec else None
-        self.continuation.set_state(cstate)
-        self._work, self._last_force, self._last_lam = meta["work"], meta["last_force"], meta["last_lam"]
-        self._work_points = [tuple(p) for p in meta["work_points"]]
-        self.rows, self.probe_rows, self.bead_rows = meta["rows"], meta["probe_rows"], meta["bead_rows"]
-        self.timings = meta["timings"]
-        self._fields = [tuple(f) for f in meta["fields"]]
-        self.continuation.snaps = [SnapEvent(**sn) for sn in meta["snaps"]]
-        self._partial = meta.get("partial")
-        start = int(meta["next_index"])
-        if out.root and (start > 0 or self._partial):
-            # the step log is part of the state: drop the attempts made after the checkpoint
-            _trim_step_log(out.file("steps.jsonl"), self.strains[start - 1] if start > 0 else 0.0,
-                           lines=meta.get("log_lines"))
-        if "fingerprint2" not in meta:
-            # upgrade an older checkpoint at once: a later resume must not depend on the
-            # old schedule, which meta.json stops recording as soon as this run rewrites it
-            self._save(out, start)
-        return start
 
-    # -------------------------------------------------------------------- run
-    def run(self, out_dir: str | Path, resume: bool = False,
-            progress: Callable[[float, dict], None] | None = None,
-            checkpoint_every: float | None = None) -> list[dict]:
-        """Stretch to the last recorded strain, writing results as each record completes.
 
-        Args:
-            out_dir: Output folder.
-            resume: Continue from the folder's checkpoint.
-            progress: Optional callback ``progress(strain, counters)`` after each step.
-            checkpoint_every: Also write the checkpoint after an accepted step once this
-                much wall time (s) has passed since the last one (None: at records only).
-                A record interval near the critical strain can take hours; a resume then
-                continues from the last such state, not from the last record.
-
-        Returns:
-            The global rows.
-        """
-        out = ResultFolder(out_dir, self.comm)
-        self._fields: list[tuple[float, str]] = []
-        self._partial = None
-        start = self._load(out) if resume else 0  # (a resume also trims the step log)
-        self.continuation.log_file = out.file("steps.jsonl")
-        if not resume and out.root and out.file("steps.jsonl").exists():
-            out.file("steps.jsonl").unlink()
-        self._write_meta(out, status="running")
-        last_save = time.perf_counter()
-        for index in range(start, len(self.strains)):
-            strain = self.strains[index]
-            t0 = time.perf_counter()
-            counts0 = dict(self.continuation.counters)
-            if self._partial is not None:  # resumed between records: the interval goes on
-                t0 -= float(self._partial["elapsed"])
-                counts0 = dict(self._partial["counts0"])
-                self._partial = None
-
-            def on_step(lam: float, index: int = index, t0: float = t0, counts0: dict = counts0) -> None:
-                nonlocal last_save
-                self._on_step(lam)
-                now = time.perf_counter()
-                # rank 0's clock decides: the checkpoint is collective
-                if checkpoint_every is not None and self.comm.bcast(now - last_save >= checkpoint_every, root=0):
-                    self._save(out, index, partial={"lam": lam, "elapsed": now - t0, "counts0": counts0})
-                    last_save = time.perf_counter()
-                if progress is not None:
-                    progress(lam, self.continuation.counters)
-
-            try:
-                self.continuation.advance_to(strain, on_step=on_step)
-            except FibersError as exc:
-                from fenics_fibers.scenes.scene import save_failure
-
-                save_failure(out, self.problem, {"network": self.source, "options": self.options.as_dict()}, exc)
-                raise
-            t1 = time.perf_counter()
-            self.timings["stretch"] += t1 - t0
-            row = self._record(strain, t0, counts0)
-            if self.probes is not None:
-                for r in self.probes.measure():
-                    self.probe_rows.append({"strain": strain, **r, "fold_change": float("nan")})
-                row["factorizations"] += self.probes.factorizations
-                self.probes.factorizations = 0
-            if self.beads is not None:
-                for r in self.beads.measure():
-                    self.bead_rows.append({"strain": strain, **r, "fold_change": float("nan")})
-                row["factorizations"] += self.beads.factorizations
-                self.beads.factorizations = 0
-            self._fold_changes()
-            t2 = time.perf_counter()
-            self.timings["probes"] += t2 - t1
-            row["wall_time_s"] = t2 - t0
-            self.rows.append(row)
-            finite_difference_modulus(self.rows)
-            if self.options.fields:
-                self._write_fields(out, index, strain)
-            self._save(out, index + 1)
-            last_save = time.perf_counter()
-            self._write_tables(out)
-            # a collective point: free what Python dropped on this communicator
-            petsc_garbage_cleanup(self.comm)
-            self.timings["records"] += time.perf_counter() - t2
-        self._write_meta(out, status="complete")
-        return self.rows
-
-    def close(self) -> None:
-        """Free the solver's PETSc objects (collective on the test's communicator).
-
-        Call it when the test is done (results stay readable); a test that is only
-        dropped is freed at the next collective cleanup, never from the garbage collector
-        (see :meth:`fenics_fibers.solver.newton.NewtonSolver.destroy`).
-        """
-        self.continuation.close()
-        petsc_garbage_cleanup(self.comm)
-
-    def _write_fields(self, out: ResultFolder, index: int, strain: float) -> None:
-        s = self.system
-        vals = s.nodal_values()
-        energies = s.element_energies()
-        cell = {f"energy_{k}": v for k, v in energies.items()}
-        point = {"rotation": s.total_rotation()} if s.has_rotations else {}
-        self._fields = out.write_fields("stretch", index, strain, self.network, vals[:, :3], point, cell,
-                                        self._fields)
-        from fenics_fibers.io.fields import write_xdmf_fields
-
-        write_xdmf_fields(s, out.path / "fields", f"stretch_{index:04d}", strain)
 
     def _write_tables(self, out: ResultFolder) -> None:
         out.write_csv("global.csv", self.rows, GLOBAL_COLUMNS)
@@ -678,21 +460,13 @@ class TensileTest:
             out.write_csv("beads.csv", self.bead_rows, BEAD_COLUMNS)
             out.write_csv("bead_summary.csv", probe_summary([{**r, "node": r["bead"]} for r in self.bead_rows]))
 
-    def _write_meta(self, out: ResultFolder, status: str) -> None:
-        eps = critical_strain(self.rows)
-        meta = {
-            "status": status, "network": self.source, "network_statistics": network_statistics(self.network),
-            "options": self.options.as_dict(), "recorded_strains": self.strains, "pins": list(self.pins),
+    def _meta(self) -> dict:
+        return {
+            "recorded_strains": self.strains, "pins": list(self.pins),
             "probe_nodes": [] if self.probes is None else self.probes.nodes.tolist(),
             "beads": None if self.beads is None else {
                 "centres_um": np.asarray(self.bead_centres).tolist(), "radius_um": self.options.beads.radius,
                 "nodes": [len(b) for b in self.bead_nodes],
                 "note": "beads are rigid only while probing (their fibers are free during the stretch)"},
-            "box_um": self.network.box.tolist(), "cross_section_um2": self.area,
-            "ranks": self.comm.size,
-            "rank_agreement": rank_agreement(min((sn.lam_to for sn in self.continuation.snaps), default=None)),
-            "dofs": self.system.V.dofmap.index_map.size_global * self.system.V.dofmap.index_map_bs,
-            "eps_cr": eps, "timings_s": self.timings, "counters": self.continuation.counters,
-            "snaps": [asdict(sn) for sn in self.continuation.snaps], "versions": package_versions(),
+            "box_um": self.network.box.tolist(), "cross_section_um2": self.area, "eps_cr": critical_strain(self.rows),
         }
-        out.write_json("meta.json", meta)
