@@ -453,6 +453,25 @@ class StaticProblem:
                 out[b.component] = np.sum(self._reaction_rows[b.owned_dofs])
         return self.comm.allreduce(out, op=MPI.SUM)
 
+    def load_power(self, h: float = 1e-6) -> float:
+        """Work rate of the prescribed motions per unit load parameter (uN um), at the last residual.
+
+        The sum over constrained dofs of the reaction times the rate of the prescribed
+        value (by a central difference of :meth:`set_load`): the generalised force
+        conjugate to the load parameter, whose integral over the load is the work done on
+        the structure. For a face moved by ``lam * L`` it is the face's force times L.
+        """
+        lam = self.lam
+        hh = h * max(1.0, abs(lam))
+        self.set_load(lam + hh)
+        g_plus = self._g.copy()
+        self.set_load(lam - hh)
+        g_minus = self._g.copy()
+        self.set_load(lam)
+        c = self.constrained
+        rate = (g_plus[: len(c)] - g_minus[: len(c)]) / (2 * hh)
+        return self.comm.allreduce(float(np.sum(self._reaction_rows[c] * rate[c])), op=MPI.SUM)
+
     def external_work_potential(self) -> float:
         """sum f_ext . w over owned dofs (uN um): the potential of the dead loads is minus this."""
         n = self.system.num_owned_dofs

@@ -106,6 +106,67 @@ def _stretch(args: argparse.Namespace) -> int:
     return 0
 
 
+def _contract_command(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("contract", help="a contracting spherical cell in a network (radial pull, far faces held)",
+                       description="Cut the fibers at a sphere (the cell), remove what lies inside, hold the six "
+                       "faces and move the surface nodes radially inwards by contraction * R; record the "
+                       "contraction force, energies and work (global.csv) and shell profiles of radial "
+                       "displacement, energy density and radial fiber order (profiles.csv).",
+                       epilog="example:\n  fenics-fibers contract net.msh --cell-radius 5 --max-contraction 0.3 "
+                       "--out cell", formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("network", help="network file (.msh, or any importable line mesh)")
+    add_radius_options(p)
+    p.add_argument("--cell-radius", type=positive(), default=5.0, metavar="R", help="cell radius in um (default 5)")
+    p.add_argument("--centre", metavar="X,Y,Z", help="cell centre in um (default: the centre of the box)")
+    p.add_argument("--max-contraction", type=positive(), default=0.3,
+                   help="largest contraction, a fraction of the radius in (0, 1) (default 0.3)")
+    p.add_argument("--record-every", type=positive(), default=0.05, help="contraction between records (default 0.05)")
+    p.add_argument("--attachment", choices=("hinged", "clamped"), default="hinged",
+                   help="surface nodes free to rotate (hinged, default) or clamped")
+    p.add_argument("--bins", type=positive(int), default=8, help="distance shells of profiles.csv (default 8)")
+    p.add_argument("--no-fields", action="store_true", help="do not write VTU/XDMF fields")
+    add_model_options(p)
+    p.add_argument("-o", "--out", required=True, help="output folder")
+    p.add_argument("--resume", action="store_true", help="continue a killed run from its checkpoint")
+    add_force_option(p)
+    p.set_defaults(func=_contract)
+
+
+def _contract(args: argparse.Namespace) -> int:
+    from fenics_fibers.io.meshio_io import read_network
+    from fenics_fibers.io.outdir import claim_output
+    from fenics_fibers.scenes.contraction import CellContraction, ContractionOptions
+
+    newton, continuation, descent = solver_from_args(args)  # checked before any file is read
+    centre = None
+    if args.centre is not None:
+        try:
+            centre = tuple(float(v) for v in args.centre.split(","))
+        except ValueError:
+            centre = ()
+        if len(centre) != 3:
+            raise InputError("expected three numbers x,y,z (um)", field="--centre", value=args.centre)
+    opts = ContractionOptions(radius=args.cell_radius, centre=centre, max_contraction=args.max_contraction,
+                              record_every=args.record_every, attachment=args.attachment, bins=args.bins,
+                              model=args.model, element=args.element, E=args.E, nu=args.nu,
+                              fiber_radius=radius_from_args(args), fields=not args.no_fields, newton=newton,
+                              continuation=continuation, descent=descent)
+    net = read_network(args.network)
+    test = CellContraction(net, opts, source=args.network)
+    try:
+        with claim_output(args.out, resume=args.resume, force=args.force, inputs=[args.network]), \
+                Progress(test.records[-1], "contract", enabled=not (args.no_progress or args.quiet)) as bar:
+            rows = test.run(args.out, resume=args.resume,
+                            progress=lambda lam, c: bar.update(lam, f"contraction {lam:.3f}  steps {c['steps']}  "
+                                                               f"fallbacks {c['fallbacks']}"))
+    finally:
+        test.close()
+    last = rows[-1]
+    status(f"done: contraction {last['contraction']:.3f}, force {last['contraction_force_uN']:.4g} uN, "
+           f"U {last['U_total']:.4g} uN um, Us/Ub {last['Us_over_Ub']:.3g}; results in {args.out}")
+    return 0
+
+
 def _solve_command(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("solve", help="solve a scene file (any beam structure, TOML)",
                        description="Solve the static problem of a TOML scene file through its load steps; "
@@ -193,4 +254,4 @@ def _plot(args: argparse.Namespace) -> int:
 
 
 #: The commands of this module, in help order.
-COMMANDS = (_stretch_command, _solve_command, _study_command, _plot_command)
+COMMANDS = (_stretch_command, _contract_command, _solve_command, _study_command, _plot_command)

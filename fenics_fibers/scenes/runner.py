@@ -83,6 +83,7 @@ class RecordedRun:
 
     Attributes:
         field_stem: Stem of the field files (``fields/<stem>_<index>.vtu``).
+        load_column: The column of ``global.csv`` that holds the load parameter.
         schedule_key: The option in ``meta.json`` that holds the end of the schedule.
         load_timer: Name of the timing of the loading steps in ``meta.json``.
         work_scale: Factor from the load parameter to the displacement conjugate to
@@ -90,6 +91,7 @@ class RecordedRun:
     """
 
     field_stem = "run"
+    load_column = "load"
     schedule_key = "max_load"
     load_timer = "load"
     work_scale = 1.0
@@ -162,8 +164,15 @@ class RecordedRun:
         raise NotImplementedError
 
     def _compatible(self, meta: dict, previous: float | None = None) -> bool:
-        """Whether a checkpoint belongs to this run (default: same fingerprint)."""
-        return meta["fingerprint"] == self._fingerprint()
+        """Whether a checkpoint belongs to this run: the same fingerprint, or the same physics
+        (``_fingerprint(schedule=False)``) with the records done so far at the start of this
+        run's schedule (a run may be extended, or resumed with other solver options)."""
+        if meta["fingerprint"] == self._fingerprint():
+            return True
+        done = [float(r[self.load_column]) for r in meta["rows"]]
+        if not np.allclose(self.records[: len(done)], done, rtol=0, atol=1e-12) or len(done) > len(self.records):
+            return False
+        return meta.get("fingerprint2") == self._fingerprint(schedule=False)
 
     # ------------------------------------------------------------------ work
 

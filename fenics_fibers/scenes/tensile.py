@@ -278,6 +278,7 @@ class TensileTest(RecordedRun):
         self.bead_rows: list[dict] = []
 
     field_stem = "stretch"
+    load_column = "strain"
     schedule_key = "max_strain"
     load_timer = "stretch"
 

@@ -230,6 +230,7 @@ class Context:
         self.offset = 0.0  # potential lost or gained by rebases (see DescentResult.energy_end)
 
     def tol(self) -> tuple[float, float]:
+        """Equilibrium tolerances (force uN, moment uN um) of the current loading."""
         if self.tolerances is not None:
             return self.tolerances()
         return self.p.tolerances(self.nopt.rtol, self.nopt.atol)
