@@ -68,11 +68,13 @@ if comm.rank == 0:
               f"work - U {r['work_uN_um'] - r['U_total']:+.2e} uN um, Us/Ub {r['Us_over_Ub']:.3g}")
 
 # %% [markdown]
-# ## How far the pull reaches
+# ## How far the pull reaches, and what a neighbour would feel
 # Per shell of reference distance $r$: the mean radial displacement relative to the cell
 # surface's ($u_r / \lambda R$, 1 at the surface), the fiber energy density, and the radial
 # order $S_r = \langle (3 (t\cdot n)^2 - 1)/2 \rangle$ of the deformed fibers (0: random,
-# 1: all pointing at the cell).
+# 1: all pointing at the cell), and, from the probed crosslinks of each shell, the
+# radial/tangential anisotropy of the local stiffness (fold change along $n$ over fold change
+# across it; mean +- s.e. over the shell's probes).
 
 # %%
 if comm.rank == 0:
@@ -82,17 +84,24 @@ if comm.rank == 0:
     import matplotlib.pyplot as plt
 
     prof = read_csv(out / "profiles.csv")
-    fig, axes = plt.subplots(1, 3, figsize=(11, 3.4), constrained_layout=True)
+    summary = read_csv(out / "probe_summary.csv")
+    fig, axes = plt.subplots(1, 4, figsize=(14, 3.4), constrained_layout=True)
     for lam in sorted({float(p["contraction"]) for p in prof if float(p["contraction"]) > 0}):
         sel = [p for p in prof if float(p["contraction"]) == lam]
         r = np.array([0.5 * (float(p["r_inner_um"]) + float(p["r_outer_um"])) for p in sel]) / options.radius
         axes[0].plot(r, [-float(p["u_radial_um"]) / (lam * options.radius) for p in sel], "o-", label=f"λ = {lam:.2f}")
         axes[1].semilogy(r, [float(p["energy_density_MPa"]) for p in sel], "o-")
         axes[2].plot(r, [float(p["radial_order"]) for p in sel], "o-")
+        ani = [p for p in summary if float(p["contraction"]) == lam and p["quantity"] == "anisotropy_rt"]
+        ra = np.array([0.5 * (float(p["r_inner_um"]) + float(p["r_outer_um"])) for p in ani]) / options.radius
+        axes[3].errorbar(ra, [float(p["mean"]) for p in ani], yerr=[float(p["se"]) for p in ani], fmt="o-",
+                         capsize=2)
     axes[0].set_ylabel("radial displacement / (λR) (–)")
     axes[1].set_ylabel("energy density (MPa)")
     axes[2].set_ylabel("radial order S_r (–)")
     axes[2].axhline(0.0, color="0.6", lw=0.8)
+    axes[3].set_ylabel("radial / tangential anisotropy (–)")
+    axes[3].axhline(1.0, color="0.6", lw=0.8)
     for ax in axes:
         ax.set_xlabel("distance from the cell centre r / R (–)")
     axes[0].legend(fontsize=8)

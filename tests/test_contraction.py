@@ -164,3 +164,36 @@ def test_contraction_two_ranks_equals_serial(tmp_path_factory):
     for ra, rb in zip(a, b):
         for key in ("contraction_force_uN", "U_total", "U_bend", "work_uN_um"):
             assert rb[key] == pytest.approx(ra[key], rel=1e-8, abs=1e-300)
+
+
+def test_probe_stiffness_is_the_response_to_a_point_force(tmp_path):
+    """A probe's radial stiffness at contraction 0 (the tangent's compliance block) is the
+    force over the displacement of a point force along the radial direction, solved as a
+    load case with the scene's supports (linear model)."""
+    from fenics_fibers.mesh import create_network_mesh
+    from fenics_fibers.physics.beam import BeamSystem
+    from fenics_fibers.problem import Constraint, NodalLoad, StaticProblem
+    from fenics_fibers.solver.continuation import Continuation
+
+    opts = ContractionOptions(radius=5.0, max_contraction=0.02, record_every=0.02, model="linear", fields=False,
+                              probes_per_shell=1)
+    test = CellContraction(network(), opts, comm=MPI.COMM_SELF)
+    test.run(tmp_path)
+    test.close()
+    at0 = [r for r in test.probe_rows if r["contraction"] == 0.0]
+    assert len(at0) == 8 and all(r["fold_change_radial"] == 1.0 for r in at0)
+    net = test.network
+    for row in at0[::3]:
+        node = row["node"]
+        n = (net.nodes[node] - CENTRE) / np.linalg.norm(net.nodes[node] - CENTRE)
+        cons = [Constraint(f, ["ux", "uy", "uz"]) for f in (*FACES, "cell")]
+        force = 1e-3  # uN
+        problem = StaticProblem(BeamSystem(create_network_mesh(net, MPI.COMM_SELF), model="linear"), cons,
+                                [NodalLoad("probe", force=lambda lam, f=force * n: lam * f, nodes=np.array([node]))])
+        cont = Continuation(problem, NewtonOptions(), ContinuationOptions(initial_step=1.0))
+        try:
+            cont.advance_to(1.0)
+        finally:
+            cont.close()
+        u = problem.system.nodal_values([node])[0, :3]
+        assert row["k_radial_uN_per_um"] == pytest.approx(force / float(u @ n), rel=1e-8)

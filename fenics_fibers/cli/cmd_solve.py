@@ -124,6 +124,8 @@ def _contract_command(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--attachment", choices=("hinged", "clamped"), default="hinged",
                    help="surface nodes free to rotate (hinged, default) or clamped")
     p.add_argument("--bins", type=positive(int), default=8, help="distance shells of profiles.csv (default 8)")
+    p.add_argument("--probes-per-shell", type=positive(int, allow_zero=True), default=3, metavar="N",
+                   help="crosslinks per shell probed along and across the radial direction (default 3; 0: none)")
     p.add_argument("--no-fields", action="store_true", help="do not write VTU/XDMF fields")
     add_model_options(p)
     p.add_argument("-o", "--out", required=True, help="output folder")
@@ -148,6 +150,7 @@ def _contract(args: argparse.Namespace) -> int:
             raise InputError("expected three numbers x,y,z (um)", field="--centre", value=args.centre)
     opts = ContractionOptions(radius=args.cell_radius, centre=centre, max_contraction=args.max_contraction,
                               record_every=args.record_every, attachment=args.attachment, bins=args.bins,
+                              probes_per_shell=args.probes_per_shell,
                               model=args.model, element=args.element, E=args.E, nu=args.nu,
                               fiber_radius=radius_from_args(args), fields=not args.no_fields, newton=newton,
                               continuation=continuation, descent=descent)

@@ -22,7 +22,11 @@ Every record adds a row to ``global.csv`` and, per shell of reference distance f
 centre, a row to ``profiles.csv``: the mean radial displacement of the nodes
 (:math:`u \cdot n`, um, negative inwards), the fiber energy per shell volume (MPa =
 uN um / um^3) and the radial order :math:`S_r = \langle (3 (t \cdot n)^2 - 1)/2 \rangle` of
-the deformed elements (1: all radial, -1/2: all tangential, 0: random).
+the deformed elements (1: all radial, -1/2: all tangential, 0: random). Probe crosslinks in
+every shell give the local stiffness a neighbouring cell would feel, along the radial
+direction and across it (the tangent, one factorisation per record): ``probes.csv`` per node,
+``probe_summary.csv`` mean +- s.e. per shell of the fold changes against the first record
+and of the radial/tangential anisotropy (the cell's analogue of the paper's Y/X).
 """
 
 from __future__ import annotations
@@ -54,6 +58,8 @@ GLOBAL_COLUMNS = ["contraction", "radial_displacement_um", "contraction_force_uN
                   "negative_eigenvalues", "wall_time_s"]
 PROFILE_COLUMNS = ["contraction", "r_inner_um", "r_outer_um", "nodes", "u_radial_um", "elements",
                    "energy_density_MPa", "radial_order"]
+PROBE_COLUMNS = ["contraction", "node", "r_um", "shell", "k_radial_uN_per_um", "k_tangential_uN_per_um",
+                 "fold_change_radial", "fold_change_tangential", "anisotropy_rt"]
 
 
 @dataclass
@@ -67,6 +73,10 @@ class ContractionOptions:
         record_every: Contraction between records.
         attachment: ``hinged`` (surface nodes free to rotate) or ``clamped``.
         bins: Shells of ``profiles.csv`` between R and the nearest box face.
+        probes_per_shell: Crosslinks probed per shell (those nearest the shell's middle;
+            0: no probes). Each is probed with the tangent: its stiffness to a point force
+            along the radial direction and (mean compliance of two orthogonal ones) the
+            tangential directions.
         model, element, E, nu, rotation_update, rotation_interpolation: Beam model
             (:class:`~fenics_fibers.physics.beam.BeamSystem`); E in MPa.
         fiber_radius: Fiber radius (um) overriding the network's, or None.
@@ -80,6 +90,7 @@ class ContractionOptions:
     record_every: float = 0.05
     attachment: str = "hinged"
     bins: int = 8
+    probes_per_shell: int = 3
     model: str = "reissner"
     element: str = "P1P1"
     E: float = 10.0
@@ -138,7 +149,10 @@ class CellContraction(RecordedRun):
             cell.append(Constraint("cell", ["rx", "ry", "rz"]))
         self.build(network, held + cell, comm)
         self.r_max = float(np.min(np.minimum(c - network.box[0], network.box[1] - c)))
+        self.edges = np.linspace(R, self.r_max, o.bins + 1)
         self.profile_rows: list[dict] = []
+        self.probe_rows: list[dict] = []
+        self.probe_nodes, self.probe_shells = self._choose_probes()
 
     def driving_force(self) -> float:
         """Work rate of the cell surface per unit contraction (uN um): R times the contraction force."""
@@ -179,8 +193,7 @@ class CellContraction(RecordedRun):
         n /= np.linalg.norm(n, axis=1)[:, None]
         order = 1.5 * np.einsum("ij,ij->i", t, n) ** 2 - 0.5
         energy = sum(self.system.element_energies().values())
-        edges = np.linspace(self.options.radius, self.r_max, self.options.bins + 1)
-        for lo, hi in zip(edges[:-1], edges[1:]):
+        for lo, hi in zip(self.edges[:-1], self.edges[1:]):
             nodes = (r_node >= lo) & (r_node < hi)
             els = (r_el >= lo) & (r_el < hi)
             shell = 4.0 / 3.0 * np.pi * (hi**3 - lo**3)
@@ -190,19 +203,78 @@ class CellContraction(RecordedRun):
                 "elements": int(els.sum()), "energy_density_MPa": float(energy[els].sum() / shell),
                 "radial_order": float(order[els].mean()) if els.any() else float("nan")})
 
+    def _choose_probes(self) -> tuple[np.ndarray, np.ndarray]:
+        """Interior crosslinks (3 or more elements, not on a face or the cell) nearest each shell's middle."""
+        net, k = self.network, self.options.probes_per_shell
+        r = np.linalg.norm(net.nodes - self.centre, axis=1)
+        free = net.node_element_degree >= 3
+        for f in (*FACES, "cell"):
+            free[net.groups.get(f, [])] = False
+        nodes, shells = [], []
+        for i, (lo, hi) in enumerate(zip(self.edges[:-1], self.edges[1:])):
+            cand = np.nonzero(free & (r >= lo) & (r < hi))[0]
+            pick = cand[np.lexsort((cand, np.abs(r[cand] - 0.5 * (lo + hi))))][:k]
+            nodes += pick.tolist()
+            shells += [i] * len(pick)
+        return np.array(nodes, dtype=np.int64), np.array(shells, dtype=np.int64)
+
+    def _measure(self, lam: float, row: dict) -> None:
+        """Radial and tangential tangent stiffness of the probe nodes (one factorisation)."""
+        if not len(self.probe_nodes):
+            return
+        from fenics_fibers.analysis.statistics import anisotropy, fold_change
+        from fenics_fibers.solver.tangent import Tangent
+
+        tan = Tangent(self.problem)
+        blocks = tan.compliance_blocks(self.probe_nodes)
+        tan.destroy()
+        row["factorizations"] += 1
+        x0 = self.network.nodes[self.probe_nodes]
+        first = {r["node"]: r for r in self.probe_rows if r["contraction"] == self.records[0]}
+        for node, shell, x, C in zip(self.probe_nodes, self.probe_shells, x0, blocks):
+            n = (x - self.centre) / np.linalg.norm(x - self.centre)
+            t1 = np.cross(n, [1.0, 0.0, 0.0] if abs(n[0]) < 0.9 else [0.0, 1.0, 0.0])
+            t1 /= np.linalg.norm(t1)
+            t2 = np.cross(n, t1)
+            k_r, k_t = 1.0 / (n @ C @ n), 2.0 / (t1 @ C @ t1 + t2 @ C @ t2)
+            ref = first.get(int(node), {"k_radial_uN_per_um": k_r, "k_tangential_uN_per_um": k_t})
+            fr, ft = fold_change(k_r, ref["k_radial_uN_per_um"]), fold_change(k_t, ref["k_tangential_uN_per_um"])
+            self.probe_rows.append({"contraction": lam, "node": int(node), "r_um": float(np.linalg.norm(x - self.centre)),
+                                    "shell": int(shell), "k_radial_uN_per_um": k_r, "k_tangential_uN_per_um": k_t,
+                                    "fold_change_radial": fr, "fold_change_tangential": ft,
+                                    "anisotropy_rt": anisotropy(fr, ft)})
+
+    def _probe_summary(self) -> list[dict]:
+        """Mean +- s.e. over the probes of each shell and record."""
+        from fenics_fibers.analysis.statistics import mean_se
+
+        out = []
+        for lam in dict.fromkeys(r["contraction"] for r in self.probe_rows):
+            for i, (lo, hi) in enumerate(zip(self.edges[:-1], self.edges[1:])):
+                sel = [r for r in self.probe_rows if r["contraction"] == lam and r["shell"] == i]
+                for q in ("fold_change_radial", "fold_change_tangential", "anisotropy_rt"):
+                    m, se, n = mean_se([r[q] for r in sel])
+                    out.append({"contraction": lam, "r_inner_um": lo, "r_outer_um": hi, "quantity": q, "mean": m,
+                                "se": se, "n": n})
+        return out
+
     def _extra_tables(self) -> dict[str, list]:
-        return {"profile_rows": self.profile_rows}
+        return {"profile_rows": self.profile_rows, "probe_rows": self.probe_rows}
 
     def _restore_tables(self, meta: dict) -> None:
-        self.profile_rows = meta["profile_rows"]
+        self.profile_rows, self.probe_rows = meta["profile_rows"], meta["probe_rows"]
 
     def _write_tables(self, out: ResultFolder) -> None:
         out.write_csv("global.csv", self.rows, GLOBAL_COLUMNS)
         out.write_csv("profiles.csv", self.profile_rows, PROFILE_COLUMNS)
+        if len(self.probe_nodes):
+            out.write_csv("probes.csv", self.probe_rows, PROBE_COLUMNS)
+            out.write_csv("probe_summary.csv", self._probe_summary())
 
     def _meta(self) -> dict:
         return {"recorded_contractions": self.records, "cell": {"centre_um": self.centre.tolist(),
                 "radius_um": self.options.radius, "surface_nodes": len(self.surface)},
+                "probe_nodes": self.probe_nodes.tolist(),
                 "box_um": self.network.box.tolist()}
 
     def _fingerprint(self, options: ContractionOptions | None = None, schedule: bool = True) -> str:

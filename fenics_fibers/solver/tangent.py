@@ -7,7 +7,9 @@ r"""Linearised responses at a converged state, from one factorisation of the tan
   modulus :math:`K = d\sigma / d\varepsilon` without finite differences.
 * :meth:`Tangent.compliance`: diagonal entries :math:`(K^{-1})_{ii}` of the constrained
   tangent for a list of dofs (one solve each, one factorisation for all): the stiffness a
-  unit point force at dof i sees is :math:`k_i = 1 / (K^{-1})_{ii}`.
+  unit point force at dof i sees is :math:`k_i = 1 / (K^{-1})_{ii}`;
+  :meth:`Tangent.compliance_blocks` the translational 3x3 blocks of :math:`K^{-1}` at nodes,
+  for the stiffness along any direction.
 
 Rates of prescribed values and loads are central differences of their functions of the
 load parameter (exact for the linear schedules used in practice).
@@ -152,6 +154,33 @@ class Tangent:
             val = float(self.sol.array_r[dofs[0, comp]]) if len(pos) else 0.0
             out[i] = self.comm.allreduce(val, op=MPI.SUM)
         return out
+
+    def compliance_blocks(self, nodes: npt.ArrayLike) -> npt.NDArray[np.float64]:
+        """The translational 3x3 blocks of K^-1 at network nodes, um/uN (on every rank).
+
+        Block i maps a point force at node i to that node's displacement; the stiffness
+        along a unit vector e is ``1 / (e . C_i e)``. Three solves per node.
+
+        Args:
+            nodes: Network node indices.
+
+        Returns:
+            (len(nodes), 3, 3) array.
+        """
+        p = self.problem
+        s = p.system
+        nodes = np.asarray(nodes, dtype=np.int64)
+        out = np.zeros((len(nodes), 3, 3))
+        for i, node in enumerate(nodes):
+            pos, dofs = s.owned_node_dofs([node])
+            for j in range(3):
+                self.rhs.zeroEntries()
+                if len(pos):
+                    self.rhs.array_w[dofs[0, j]] = 1.0
+                self._solve()
+                col = self.sol.array_r[dofs[0, :3]] if len(pos) else np.zeros(3)
+                out[i, :, j] = self.comm.allreduce(np.asarray(col, dtype=np.float64), op=MPI.SUM)
+        return 0.5 * (out + out.transpose(0, 2, 1))
 
     def destroy(self) -> None:
         """Free the factorisation."""
