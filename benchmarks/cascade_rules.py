@@ -78,8 +78,6 @@ VARIANTS = {
     "no rebase": ({}, DescentOptions(rebase=False)),
     "qn hand-over": ({}, DescentOptions(handover="qn")),
     "qn": ({}, DescentOptions(method="qn")),
-    "nonmonotone 5": ({}, DescentOptions(nonmonotone=5)),
-    "nonmonotone 10": ({}, DescentOptions(nonmonotone=10)),
     "secant predictor": ({"predictor": "secant"}, DescentOptions()),
     "shift0 1e-3": ({}, DescentOptions(shift0=1e-3)),
     "shift memory": ({}, DescentOptions(shift_memory=True)),

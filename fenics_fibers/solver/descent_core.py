@@ -6,7 +6,6 @@ build on the pieces here; :func:`fenics_fibers.solver.minimize.energy_descent` c
 
 from __future__ import annotations
 
-from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -229,8 +228,6 @@ class Context:
         self.allow_rebase = True
         self.rebases = 0
         self.offset = 0.0  # potential lost or gained by rebases (see DescentResult.energy_end)
-        self.nonmonotone = 0  # memory of the non-monotone Armijo test (0: monotone)
-        self.recent: deque = deque(maxlen=64)  # energies before the last accepted steps
 
     def tol(self) -> tuple[float, float]:
         """Equilibrium tolerances (force uN, moment uN um) of the current loading."""
@@ -279,9 +276,6 @@ class Context:
         """
         alpha = 1.0
         roundoff = 1e-12 * max(abs(energy), abs(e_start), 1e-300)
-        # non-monotone (Grippo, Lampariello, Lucidi 1986): compare with the largest of the
-        # last ``nonmonotone`` accepted energies instead of the current one
-        ref = max([energy, *list(self.recent)[-self.nonmonotone:]]) if self.nonmonotone else energy
         for cuts in range(30):
             x.copy(trial)
             trial.axpy(alpha, dx)
@@ -289,7 +283,7 @@ class Context:
             if abs(e_trial - energy) <= roundoff:
                 ok = s_trial < scaled
             else:
-                ok = slope < 0 and e_trial <= ref + 1e-4 * alpha * slope
+                ok = slope < 0 and e_trial <= energy + 1e-4 * alpha * slope
             if ok:
                 return True, alpha, e_trial, s_trial, cuts
             alpha *= 0.5

@@ -20,7 +20,6 @@ def inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOptio
                      tolerances) -> core.DescentResult:  # noqa: ANN001
     """Newton on the energy, shifted to positive definiteness by inertia, Armijo line search."""
     ctx = core.Context(problem, nopt, tolerances)
-    ctx.nonmonotone = o.nonmonotone
     comm = problem.comm
     t0 = time.perf_counter()
     x, F, A = problem.x, problem.b, problem.A
@@ -103,14 +102,12 @@ def inertia_descent(problem: StaticProblem, o: DescentOptions, nopt: NewtonOptio
         trial.copy(x)
         if core.DEBUG:
             print(f"  it {it} rot {problem.system.max_rotation():.2f} mu {mu:.1e} cap {capf:.3g} alpha {alpha:.3g} dE {e_trial - energy:.3e} scaled {s_trial:.3e}", flush=True)
-        ctx.recent.append(energy)
         energy, scaled = e_trial, s_trial
         if o.rebase and ctx.rebase(x):
             e_old = energy
             energy, scaled = ctx.evaluate(x)
             ctx.offset += e_old - energy
             energies = []  # the discrete energy changes with the base
-            ctx.recent.clear()
         if core.MONITOR is not None:
             info.update(energy=energy, scaled=scaled, rebased=bool(ctx.rebases and energies == []))
             core.MONITOR(problem, info)

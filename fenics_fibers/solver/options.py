@@ -201,7 +201,6 @@ class DescentOptions:
     qn_iterations: int = 4000
     qn_memory: int = 10
     qn_refresh: int = 20
-    nonmonotone: int = 0
 
     def __post_init__(self) -> None:
         from fenics_fibers.errors import InputError
