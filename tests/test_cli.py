@@ -170,3 +170,13 @@ def test_bad_solver_flag_names_the_flag(capsys):
     code = main(["stretch", "n.msh", "--out", "o", "--line-search", "cp"])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and "--line-search = 'cp'" in err[0] and "critical-point" in err[0]
+
+
+def test_every_command_has_a_description_and_examples():
+    from fenics_fibers.cli import build_parser
+
+    commands = build_parser()._subparsers._group_actions[0].choices
+    for name, p in commands.items():
+        assert p.description, name
+        text = p.format_help()
+        assert "examples:\n  " in text and f"fenics-fibers {name}" in text.split("examples:")[1], name

@@ -110,5 +110,9 @@ def _microrheology(args: argparse.Namespace) -> int:
     return 0
 
 
+#: Example command lines per command (shown under ``--help``).
+EXAMPLES = {"microrheology": ["fenics-fibers microrheology traces.csv --trap-stiffness 1e-4 --bead-radius 1.75 "
+                              "--frequency 2 --out mr"]}
+
 #: The commands of this module.
 COMMANDS = (_microrheology_command,)

@@ -84,7 +84,10 @@ def _info(args: argparse.Namespace) -> int:
 
 
 def _render_command(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("render", help="draw a network to a PNG (pyvista, off-screen)")
+    p = sub.add_parser("render", help="draw a network to a PNG (pyvista, off-screen)",
+                       description="Render a network file off-screen to a PNG, its elements coloured by fiber "
+                       "radius, fiber id or fiber length (needs the render extra: pip install "
+                       "fenics-fibers[render]).")
     p.add_argument("file", help="network file")
     p.add_argument("-o", "--out", "--output", dest="output", required=True, metavar="PNG", help="output picture")
     p.add_argument("--field", default="radius", choices=["radius", "fiber_id", "length"],
@@ -106,6 +109,14 @@ def _render(args: argparse.Namespace) -> int:
     status(f"wrote {args.output}")
     return 0
 
+
+#: Example command lines per command (shown under ``--help``).
+EXAMPLES = {
+    "network": ["fenics-fibers network --preset paper --z 3.7 --diameter 0.3 --seed 1 -o net.msh",
+                "fenics-fibers network --preset small --cells 4 --z 5.0 --elements-per-fiber 4 -o small.msh"],
+    "info": ["fenics-fibers info net.msh", "fenics-fibers info network.inp --radius 0.15"],
+    "render": ["fenics-fibers render net.msh -o net.png --field length"],
+}
 
 #: The commands of this module, in help order.
 COMMANDS = (_network_command, _info_command, _render_command)

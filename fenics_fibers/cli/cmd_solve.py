@@ -112,8 +112,7 @@ def _contract_command(sub: argparse._SubParsersAction) -> None:
                        "faces and move the surface nodes radially inwards by contraction * R; record the "
                        "contraction force, energies and work (global.csv) and shell profiles of radial "
                        "displacement, energy density and radial fiber order (profiles.csv).",
-                       epilog="example:\n  fenics-fibers contract net.msh --cell-radius 5 --max-contraction 0.3 "
-                       "--out cell", formatter_class=argparse.RawDescriptionHelpFormatter)
+)
     p.add_argument("network", help="network file (.msh, or any importable line mesh)")
     add_radius_options(p)
     p.add_argument("--cell-radius", type=positive(), default=5.0, metavar="R", help="cell radius in um (default 5)")
@@ -243,7 +242,10 @@ def _study(args: argparse.Namespace) -> int:
 
 
 def _plot_command(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("plot", help="plot the results of a stretch (matplotlib PNGs)")
+    p = sub.add_parser("plot", help="plot the results of a stretch (matplotlib PNGs)",
+                       description="Draw the curves of a finished (or running) stretch: stress and modulus "
+                       "against strain, the energies and Us/Ub, and the probes' fold changes and anisotropy "
+                       "(PNG files in the run folder).")
     p.add_argument("folder", help="output folder of fenics-fibers stretch")
     p.set_defaults(func=_plot)
 
@@ -255,6 +257,21 @@ def _plot(args: argparse.Namespace) -> int:
     status("wrote " + ", ".join(str(f) for f in files))
     return 0
 
+
+#: Example command lines per command (shown under ``--help``).
+EXAMPLES = {
+    "stretch": ["fenics-fibers stretch net.msh --out run",
+                "fenics-fibers stretch net.msh --max-strain 0.4 --probes 6 --probe-method tangent,force --out run",
+                "fenics-fibers stretch net.msh --out run --resume   # continue a killed run",
+                "mpiexec -n 2 fenics-fibers stretch net.msh --rtol 1e-8 --descent qn --out run"],
+    "contract": ["fenics-fibers contract net.msh --cell-radius 5 --max-contraction 0.3 --out cell",
+                 "fenics-fibers contract net.msh --centre 20,20,20 --attachment clamped --probes-per-shell 5 --out cell"],
+    "solve": ["fenics-fibers solve rollup.toml --out out   # scene files: README, 'Scene files'"],
+    "study": ["fenics-fibers study benchmarks/study_paper.toml --out study",
+              "mpiexec -n 24 fenics-fibers study benchmarks/study_paper.toml --out study",
+              "fenics-fibers study benchmarks/study_paper.toml --out study --report-only"],
+    "plot": ["fenics-fibers plot run"],
+}
 
 #: The commands of this module, in help order.
 COMMANDS = (_stretch_command, _contract_command, _solve_command, _study_command, _plot_command)

@@ -22,9 +22,7 @@ def _add(sub: argparse._SubParsersAction) -> None:
         description="Runs the verification cases (linear cantilever, roll-up, elastica, buckling, "
         "off-axis pull, reactions and energy = work) and compares each with its exact or "
         "independent reference. Exit status 1 if a row fails.",
-        epilog="examples:\n  fenics-fibers verify\n  fenics-fibers verify --only elastica --only roll-up\n"
-        "  fenics-fibers verify --full -o verify.csv",
-        formatter_class=argparse.RawDescriptionHelpFormatter)
+)
     p.add_argument("--full", action="store_true", help="every N of every series (slow: tens of minutes)")
     p.add_argument("--only", action="append", default=[], metavar="TEXT",
                    help="only the series whose case or runner contains TEXT (repeatable)")
@@ -62,6 +60,10 @@ def _verify(args: argparse.Namespace) -> int:
     sys.stdout.flush()
     return 1 if failed else 0
 
+
+#: Example command lines per command (shown under ``--help``).
+EXAMPLES = {"verify": ["fenics-fibers verify", "fenics-fibers verify --only elastica --only roll-up",
+                       "fenics-fibers verify --full -o verify.csv"]}
 
 #: The commands of this module.
 COMMANDS = (_add,)

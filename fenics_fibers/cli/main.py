@@ -6,7 +6,7 @@ status 2; a numerical failure exits with status 3. Under ``mpiexec`` only rank 0
 prints and writes.
 
 The commands are listed here (:data:`COMMAND_MODULES`); each module's ``COMMANDS`` adds
-its sub-parsers. Nothing outside :mod:`fenics_fibers.cli` imports this package.
+its sub-parsers and its ``EXAMPLES`` give the example lines of their ``--help``. Nothing outside :mod:`fenics_fibers.cli` imports this package.
 """
 
 from __future__ import annotations
@@ -26,6 +26,15 @@ __all__ = ["main", "build_parser", "COMMAND_MODULES"]
 COMMAND_MODULES = (cmd_network, cmd_solve, cmd_microrheology, cmd_verify)
 
 
+class _ExamplesFormatter(argparse.HelpFormatter):
+    """Wraps descriptions as usual but prints the examples block line by line."""
+
+    def _fill_text(self, text: str, width: int, indent: str) -> str:
+        if text.startswith("examples:"):
+            return "".join(indent + line for line in text.splitlines(keepends=True))
+        return super()._fill_text(text, width, indent)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser with every registered command."""
     from fenics_fibers import __version__
@@ -39,6 +48,10 @@ def build_parser() -> argparse.ArgumentParser:
     for module in COMMAND_MODULES:
         for add in module.COMMANDS:
             add(sub)
+        for name, lines in getattr(module, "EXAMPLES", {}).items():
+            p = sub.choices[name]
+            p.epilog = "examples:\n" + "\n".join(f"  {line}" for line in lines)
+            p.formatter_class = _ExamplesFormatter
     for p in sub.choices.values():
         p.add_argument("-v", "--verbose", action="count", default=0,
                        help="more messages on stderr (solver details)")
