@@ -180,3 +180,20 @@ def test_every_command_has_a_description_and_examples():
         assert p.description, name
         text = p.format_help()
         assert "examples:\n  " in text and f"fenics-fibers {name}" in text.split("examples:")[1], name
+
+
+def test_plot_formats(tmp_path):
+    """plot --format writes each figure in each format (PDF and SVG read back as such) and
+    refuses an unknown format with one line."""
+    from fenics_fibers.cli import main
+    from fenics_fibers.scenes.tensile import GLOBAL_COLUMNS
+
+    rows = [{c: (0.1 * i if c in ("strain",) else 1.0 + i) for c in GLOBAL_COLUMNS} for i in range(3)]
+    with open(tmp_path / "global.csv", "w") as fh:
+        fh.write(",".join(GLOBAL_COLUMNS) + "\n" + "\n".join(",".join(str(r[c]) for c in GLOBAL_COLUMNS)
+                                                        for r in rows) + "\n")
+    assert main(["plot", str(tmp_path), "--format", "pdf,svg"]) == 0
+    assert (tmp_path / "stress.pdf").read_bytes()[:5] == b"%PDF-"
+    assert b"<svg" in (tmp_path / "energies.svg").read_bytes()[:1000]
+    assert not (tmp_path / "stress.png").exists()
+    assert main(["plot", str(tmp_path), "--format", "jpg"]) == 2

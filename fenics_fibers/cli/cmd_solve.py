@@ -247,13 +247,16 @@ def _plot_command(sub: argparse._SubParsersAction) -> None:
                        "against strain, the energies and Us/Ub, and the probes' fold changes and anisotropy "
                        "(PNG files in the run folder).")
     p.add_argument("folder", help="output folder of fenics-fibers stretch")
+    p.add_argument("--format", default="png", metavar="FMT",
+                   help="figure formats, comma separated: png, svg, pdf (default png)")
     p.set_defaults(func=_plot)
 
 
 def _plot(args: argparse.Namespace) -> int:
     from fenics_fibers.plotting.curves import plot_stretch
 
-    files = plot_stretch(args.folder) if is_root() else []
+    formats = tuple(f.strip().lower() for f in args.format.split(",") if f.strip())
+    files = plot_stretch(args.folder, formats) if is_root() else []
     status("wrote " + ", ".join(str(f) for f in files))
     return 0
 
@@ -270,7 +273,7 @@ EXAMPLES = {
     "study": ["fenics-fibers study benchmarks/study_paper.toml --out study",
               "mpiexec -n 24 fenics-fibers study benchmarks/study_paper.toml --out study",
               "fenics-fibers study benchmarks/study_paper.toml --out study --report-only"],
-    "plot": ["fenics-fibers plot run"],
+    "plot": ["fenics-fibers plot run", "fenics-fibers plot run --format png,pdf   # vector figures for a paper"],
 }
 
 #: The commands of this module, in help order.

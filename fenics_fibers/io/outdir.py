@@ -38,8 +38,8 @@ LOCK_NAME = ".fenics-fibers.lock"
 
 #: Entries of an output folder that fenics-fibers writes (glob patterns); ``--force``
 #: deletes these and nothing else.
-RESULT_PATTERNS = ("*.csv", "*.jsonl", "*.npz", "*.pvd", "*.png", "meta.json", "*.vtu", "*.xdmf", "*.h5",
-                   "*.tmp*", ".*.tmp*", "fields", "figures", "runs", "networks", "summary", "notes.txt")
+RESULT_PATTERNS = ("*.csv", "*.jsonl", "*.npz", "*.pvd", "*.png", "*.svg", "*.pdf", "meta.json", "*.vtu",
+                   "*.xdmf", "*.h5", "*.tmp*", ".*.tmp*", "fields", "figures", "runs", "networks", "summary", "notes.txt")
 
 
 def _alive(pid: int) -> bool:

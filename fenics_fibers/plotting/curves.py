@@ -11,18 +11,34 @@ from fenics_fibers.errors import InputError
 from fenics_fibers.io.atomic import atomic_path
 from fenics_fibers.io.results import read_csv
 
-__all__ = ["plot_stretch", "save_figure"]
+__all__ = ["plot_stretch", "save_figure", "FIGURE_FORMATS"]
+
+#: Formats :func:`plot_stretch` can write (matplotlib backends; png at 130 dpi).
+FIGURE_FORMATS = ("png", "svg", "pdf")
 
 
 def save_figure(fig, path: str | os.PathLike) -> Path:  # noqa: ANN001
-    """Save a matplotlib figure atomically (PNG, 130 dpi) and close it."""
+    """Save a matplotlib figure atomically (format from the suffix; png at 130 dpi) and close it."""
     import matplotlib.pyplot as plt
 
     path = Path(path)
-    with atomic_path(path, suffix=".png") as tmp:
-        fig.savefig(tmp, dpi=130, bbox_inches="tight")
+    with atomic_path(path, suffix=path.suffix) as tmp:
+        fig.savefig(tmp, dpi=130, bbox_inches="tight", format=path.suffix.lstrip(".") or "png")
     plt.close(fig)
     return path
+
+
+def _save_all(fig, stem: Path, formats: tuple[str, ...]) -> list[Path]:  # noqa: ANN001
+    """Save one figure in every format (the last save closes it)."""
+    out = []
+    for i, fmt in enumerate(formats):
+        if i < len(formats) - 1:
+            with atomic_path(stem.with_suffix(f".{fmt}"), suffix=f".{fmt}") as tmp:
+                fig.savefig(tmp, dpi=130, bbox_inches="tight", format=fmt)
+            out.append(stem.with_suffix(f".{fmt}"))
+        else:
+            out.append(save_figure(fig, stem.with_suffix(f".{fmt}")))
+    return out
 
 
 def _readable_log_ticks(axis) -> None:  # noqa: ANN001
@@ -40,16 +56,24 @@ def _col(rows: list[dict], key: str) -> np.ndarray:
     return np.array([float(r[key]) if r.get(key) not in (None, "") else np.nan for r in rows])
 
 
-def plot_stretch(folder: str | os.PathLike) -> list[Path]:
+def plot_stretch(folder: str | os.PathLike, formats: tuple[str, ...] = ("png",)) -> list[Path]:
     """Draw the curves of a ``fenics-fibers stretch`` output folder.
 
     Writes ``stress.png`` (stress and modulus against strain, modulus against stress),
     ``energies.png`` (Us, Ub, Ut, Ush and Us/Ub), ``nematic.png`` and, if there are probes,
     ``probes.png`` (fold change in x and y and Y/X anisotropy, mean +- s.e. over nodes).
 
+    Args:
+        folder: The run's output folder.
+        formats: File formats among :data:`FIGURE_FORMATS` (each figure in each).
+
     Returns:
         The files written.
     """
+    bad = [f for f in formats if f not in FIGURE_FORMATS]
+    if bad or not formats:
+        raise InputError(f"figure format must be one of {', '.join(FIGURE_FORMATS)}", field="--format",
+                         value=",".join(bad) if bad else "")
     import matplotlib
 
     matplotlib.use("Agg")
@@ -78,7 +102,7 @@ def plot_stretch(folder: str | os.PathLike) -> list[Path]:
     ax[2].set(xlabel="stress (Pa)", ylabel="K (Pa)", title="K against stress")
     for axis in (ax[1].yaxis, ax[2].xaxis, ax[2].yaxis):
         _readable_log_ticks(axis)
-    out.append(save_figure(fig, folder / "stress.png"))
+    out += _save_all(fig, folder / "stress", formats)
 
     fig, ax = plt.subplots(1, 2, figsize=(10, 3.8))
     for key, label in (("U_stretch", "stretching Us"), ("U_bend", "bending Ub"), ("U_torsion", "torsion Ut"),
@@ -92,12 +116,12 @@ def plot_stretch(folder: str | os.PathLike) -> list[Path]:
     ax[1].axhline(1.0, color="r", label="Us = Ub")
     ax[1].legend()
     ax[1].set(xlabel="strain", ylabel="Us / Ub", title="bending to stretching")
-    out.append(save_figure(fig, folder / "energies.png"))
+    out += _save_all(fig, folder / "energies", formats)
 
     fig, ax = plt.subplots(figsize=(5, 3.8))
     ax.plot(eps, _col(rows, "nop"), "o-")
     ax.set(xlabel="strain", ylabel="nematic order S", title="fiber alignment with y")
-    out.append(save_figure(fig, folder / "nematic.png"))
+    out += _save_all(fig, folder / "nematic", formats)
 
     spath = folder / "probe_summary.csv"
     if spath.exists():
@@ -119,5 +143,5 @@ def plot_stretch(folder: str | os.PathLike) -> list[Path]:
             a.set_yscale("log")
             _readable_log_ticks(a.yaxis)
             a.legend(title="probe method")
-        out.append(save_figure(fig, folder / "probes.png"))
+        out += _save_all(fig, folder / "probes", formats)
     return out
