@@ -55,7 +55,10 @@ if comm.rank == 0:
 # ## Contract
 # Each record is an equilibrium with a positive definite tangent; `global.csv` holds the
 # contraction force $P/R$ (the total inward pull, uN), the energies and the work, and
-# `profiles.csv` the shells around the cell.
+# `profiles.csv` the shells around the cell. Work - U is the error of the work quadrature (the
+# parabola through the last three converged points: third order in the step, 2e-6 of U at
+# steps of 0.0025 on the test network) until a fiber snaps; then it is the energy the snaps
+# released.
 
 # %%
 try:
