@@ -148,6 +148,11 @@ def test_command_line_and_bad_cell(tmp_path):
     res = subprocess.run(cmd + [str(tmp_path / "bad2"), "--centre", "1,2"], capture_output=True, text=True,
                          timeout=600)
     assert res.returncode == 2 and "--centre" in res.stderr.strip().splitlines()[-1]
+    for extra, needle in ((["--max-contraction", "1.5"], "max_contraction = 1.5"),
+                          (["--record-every", "0.5"], "max_contraction]")):
+        res = subprocess.run(cmd + [str(tmp_path / "bad3"), *extra], capture_output=True, text=True, timeout=600)
+        lines = res.stderr.strip().splitlines()
+        assert res.returncode == 2 and len(lines) == 1 and needle in lines[0], res.stderr
 
 
 @pytest.mark.mpi(min_size=2)

@@ -132,7 +132,11 @@ class CellContraction(RecordedRun):
         if not 0 < o.max_contraction < 1:
             raise InputError("the contraction must be in (0, 1) of the radius", field="max_contraction",
                              value=o.max_contraction)
-        self.records = record_strains(o.max_contraction, o.record_every)
+        try:
+            self.records = record_strains(o.max_contraction, o.record_every)
+        except InputError as exc:  # named as the tensile test names them: rename
+            raise InputError(exc.message.replace("max_strain", "max_contraction"),
+                             field={"max_strain": "max_contraction"}.get(exc.field, exc.field), value=exc.value) from None
         if o.fiber_radius is not None:
             network = network.with_radius(o.fiber_radius)
         self.centre = network.box.mean(axis=0) if o.centre is None else np.asarray(o.centre, dtype=np.float64)
