@@ -453,23 +453,35 @@ class StaticProblem:
                 out[b.component] = np.sum(self._reaction_rows[b.owned_dofs])
         return self.comm.allreduce(out, op=MPI.SUM)
 
-    def load_power(self, h: float = 1e-6) -> float:
-        """Work rate of the prescribed motions per unit load parameter (uN um), at the last residual.
+    def load_rates(self, h: float = 1e-6) -> tuple[npt.NDArray[np.float64], npt.NDArray[np.float64]]:
+        """Rates of the prescribed values and of the applied loads per unit load parameter.
 
-        The sum over constrained dofs of the reaction times the rate of the prescribed
-        value (by a central difference of :meth:`set_load`): the generalised force
-        conjugate to the load parameter, whose integral over the load is the work done on
-        the structure. For a face moved by ``lam * L`` it is the face's force times L.
+        Central differences of :meth:`set_load` at the current load (exact for the linear
+        schedules used in practice); the load is left as it was.
+
+        Returns:
+            ``(gdot, fdot)``: prescribed-value rates on the local dofs (um or rad; only the
+            prescribed entries are meaningful) and load rates on the owned dofs (uN, uN um).
         """
         lam = self.lam
         hh = h * max(1.0, abs(lam))
         self.set_load(lam + hh)
-        g_plus = self._g.copy()
+        g_plus, f_plus = self._g.copy(), self.external_force()
         self.set_load(lam - hh)
-        g_minus = self._g.copy()
+        g_minus, f_minus = self._g.copy(), self.external_force()
         self.set_load(lam)
+        return (g_plus - g_minus) / (2 * hh), (f_plus - f_minus) / (2 * hh)
+
+    def load_power(self) -> float:
+        """Work rate of the prescribed motions per unit load parameter (uN um), at the last residual.
+
+        The sum over constrained dofs of the reaction times the rate of the prescribed
+        value (:meth:`load_rates`): the generalised force conjugate to the load parameter,
+        whose integral over the load is the work done on the structure. For a face moved by
+        ``lam * L`` it is the face's force times L.
+        """
         c = self.constrained
-        rate = (g_plus[: len(c)] - g_minus[: len(c)]) / (2 * hh)
+        rate = self.load_rates()[0][: len(c)]
         return self.comm.allreduce(float(np.sum(self._reaction_rows[c] * rate[c])), op=MPI.SUM)
 
     def external_work_potential(self) -> float:

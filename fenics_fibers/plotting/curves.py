@@ -17,28 +17,23 @@ __all__ = ["plot_stretch", "save_figure", "FIGURE_FORMATS"]
 FIGURE_FORMATS = ("png", "svg", "pdf")
 
 
-def save_figure(fig, path: str | os.PathLike) -> Path:  # noqa: ANN001
-    """Save a matplotlib figure atomically (format from the suffix; png at 130 dpi) and close it."""
+def save_figure(fig, path: str | os.PathLike, close: bool = True) -> Path:  # noqa: ANN001
+    """Save a matplotlib figure atomically (format from the suffix; png at 130 dpi), then close it
+    unless ``close`` is False."""
     import matplotlib.pyplot as plt
 
     path = Path(path)
     with atomic_path(path, suffix=path.suffix) as tmp:
         fig.savefig(tmp, dpi=130, bbox_inches="tight", format=path.suffix.lstrip(".") or "png")
-    plt.close(fig)
+    if close:
+        plt.close(fig)
     return path
 
 
 def _save_all(fig, stem: Path, formats: tuple[str, ...]) -> list[Path]:  # noqa: ANN001
-    """Save one figure in every format (the last save closes it)."""
-    out = []
-    for i, fmt in enumerate(formats):
-        if i < len(formats) - 1:
-            with atomic_path(stem.with_suffix(f".{fmt}"), suffix=f".{fmt}") as tmp:
-                fig.savefig(tmp, dpi=130, bbox_inches="tight", format=fmt)
-            out.append(stem.with_suffix(f".{fmt}"))
-        else:
-            out.append(save_figure(fig, stem.with_suffix(f".{fmt}")))
-    return out
+    """Save one figure in every format, then close it."""
+    return [save_figure(fig, stem.with_suffix(f".{fmt}"), close=i == len(formats) - 1)
+            for i, fmt in enumerate(formats)]
 
 
 def _readable_log_ticks(axis) -> None:  # noqa: ANN001

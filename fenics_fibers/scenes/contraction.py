@@ -33,7 +33,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import time
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -163,22 +162,10 @@ class CellContraction(RecordedRun):
         return self.problem.load_power()
 
     def _record(self, lam: float, t_start: float, counts0: dict) -> dict:
-        s, R = self.system, self.options.radius
-        e = s.energies()
-        c = self.continuation.counters
-        fn, mn = self.problem.residual_norms(self.problem.b)
+        R = self.options.radius
         self._profiles(lam)
         return {"contraction": lam, "radial_displacement_um": -lam * R, "contraction_force_uN": self.driving_force() / R,
-                "U_stretch": e["stretch"], "U_bend": e["bending"], "U_torsion": e["torsion"], "U_shear": e["shear"],
-                "U_total": e["total"], "Us_over_Ub": e["stretch"] / e["bending"] if e["bending"] > 0 else float("nan"),
-                "work_uN_um": self._work,
-                "max_rotation_rad": float(np.max(np.linalg.norm(s.total_rotation(), axis=1))) if s.has_rotations
-                else 0.0,
-                "newton_iterations": c["newton_iterations"] - counts0["newton_iterations"],
-                "steps": c["steps"] - counts0["steps"], "fallbacks": c["fallbacks"] - counts0["fallbacks"],
-                "factorizations": c["factorizations"] - counts0["factorizations"], "residual": max(fn, mn),
-                "converged": True, "negative_eigenvalues": self.continuation.last_negative_eigenvalues,
-                "wall_time_s": time.perf_counter() - t_start}
+                **self._state_columns(counts0)}
 
     def _profiles(self, lam: float) -> None:
         """Rows of ``profiles.csv`` at this record: shells of reference distance from the centre."""

@@ -35,7 +35,7 @@ from fenics_fibers.solver.continuation import Continuation, SnapEvent
 from fenics_fibers.solver.newton import petsc_garbage_cleanup
 from fenics_fibers.solver.state import gather_dof_vector, gather_state, scatter_dof_vector, scatter_state
 
-__all__ = ["RecordedRun"]
+__all__ = ["RecordedRun", "save_failure", "write_record_fields"]
 
 
 def _trim_step_log(path: Path, strain: float, lines: int | None = None) -> None:
@@ -70,6 +70,39 @@ def _trim_step_log(path: Path, strain: float, lines: int | None = None) -> None:
     keep = [line if line.endswith("\n") else line + "\n" for line in text if before(line)]
     if keep != text:
         path.write_text("".join(keep))
+
+
+def save_failure(out: ResultFolder, problem: StaticProblem, meta: dict, exc: Exception) -> None:
+    """Keep the last converged state (``last_converged.npz``) and mark the run as failed."""
+    out.save_npz("last_converged.npz", gather_state(problem))
+    out.write_json("meta.json", {**meta, "status": "failed", "error": str(exc),
+                                 "last_converged_load": problem.lam})
+
+
+def write_record_fields(out: ResultFolder, system: BeamSystem, network: Network, stem: str, index: int,
+                        value: float, fields: list[tuple[float, str]]) -> list[tuple[float, str]]:
+    """Fields of one record: VTU (network numbering, reference points + displacement, total
+    rotation, per-element energies) with its PVD index, and the DOLFINx XDMF pair.
+
+    Args:
+        out: The run's folder.
+        system: The beam system at the recorded state.
+        network: Its network.
+        stem: File stem (``fields/<stem>_<index>.vtu``, ``<stem>.pvd``).
+        index: Record index.
+        value: The load parameter of the record.
+        fields: The PVD entries so far.
+
+    Returns:
+        The PVD entries with this record's.
+    """
+    from fenics_fibers.io.fields import write_xdmf_fields
+
+    point = {"rotation": system.total_rotation()} if system.has_rotations else {}
+    cell = {f"energy_{k}": v for k, v in system.element_energies().items()}
+    fields = out.write_fields(stem, index, value, network, system.nodal_values()[:, :3], point, cell, fields)
+    write_xdmf_fields(system, out.path / "fields", f"{stem}_{index:04d}", value)
+    return fields
 
 
 class RecordedRun:
@@ -134,8 +167,30 @@ class RecordedRun:
         raise NotImplementedError
 
     def _record(self, lam: float, t_start: float, counts0: dict) -> dict:
-        """The row of ``global.csv`` at a record (the state is converged and certified)."""
+        """The row of ``global.csv`` at a record (the state is converged and certified);
+        :meth:`_state_columns` gives the columns every scene shares, and the run loop adds
+        ``wall_time_s``."""
         raise NotImplementedError
+
+    def _state_columns(self, counts0: dict) -> dict:
+        """The columns every scene's record row has: energies (uN um) and their ratio Us/Ub,
+        the work so far, the largest total rotation (rad), and the solver's counts over the
+        record interval (``counts0``: the counters at its start), residual and stability."""
+        s, p = self.system, self.problem
+        e = s.energies()
+        c = self.continuation.counters
+        fn, mn = p.residual_norms(p.b)
+        return {
+            "U_stretch": e["stretch"], "U_bend": e["bending"], "U_torsion": e["torsion"], "U_shear": e["shear"],
+            "U_total": e["total"], "Us_over_Ub": e["stretch"] / e["bending"] if e["bending"] > 0 else float("nan"),
+            "work_uN_um": self._work,
+            "max_rotation_rad": float(np.max(np.linalg.norm(s.total_rotation(), axis=1))) if s.has_rotations else 0.0,
+            "newton_iterations": c["newton_iterations"] - counts0["newton_iterations"],
+            "steps": c["steps"] - counts0["steps"], "fallbacks": c["fallbacks"] - counts0["fallbacks"],
+            "factorizations": c["factorizations"] - counts0["factorizations"],
+            "residual": max(fn, mn), "converged": True,
+            "negative_eigenvalues": self.continuation.last_negative_eigenvalues,
+        }
 
     def _measure(self, lam: float, row: dict) -> None:
         """Measurements at a record (probes), after its row is made; their factorisations
@@ -304,7 +359,7 @@ class RecordedRun:
         self._write_meta(out, status="running")
         last_save = time.perf_counter()
         for index in range(start, len(self.records)):
-            strain = self.records[index]
+            value = self.records[index]
             t0 = time.perf_counter()
             counts0 = dict(self.continuation.counters)
             if self._partial is not None:  # resumed between records: the interval goes on
@@ -324,23 +379,21 @@ class RecordedRun:
                     progress(lam, self.continuation.counters)
 
             try:
-                self.continuation.advance_to(strain, on_step=on_step)
+                self.continuation.advance_to(value, on_step=on_step)
             except FibersError as exc:
-                from fenics_fibers.scenes.scene import save_failure
-
                 save_failure(out, self.problem, {"network": self.source, "options": self.options.as_dict()}, exc)
                 raise
             t1 = time.perf_counter()
             self.timings[self.load_timer] += t1 - t0
-            row = self._record(strain, t0, counts0)
-            self._measure(strain, row)
+            row = self._record(value, t0, counts0)
+            self._measure(value, row)
             t2 = time.perf_counter()
             self.timings["probes"] += t2 - t1
             row["wall_time_s"] = t2 - t0
             self.rows.append(row)
             self._after_record()
             if self.options.fields:
-                self._write_fields(out, index, strain)
+                self._write_fields(out, index, value)
             self._save(out, index + 1)
             last_save = time.perf_counter()
             self._write_tables(out)
@@ -360,18 +413,8 @@ class RecordedRun:
         self.continuation.close()
         petsc_garbage_cleanup(self.comm)
 
-    def _write_fields(self, out: ResultFolder, index: int, strain: float) -> None:
-        """VTU/PVD in network numbering and the DOLFINx XDMF pair of one record."""
-        s = self.system
-        vals = s.nodal_values()
-        energies = s.element_energies()
-        cell = {f"energy_{k}": v for k, v in energies.items()}
-        point = {"rotation": s.total_rotation()} if s.has_rotations else {}
-        self._fields = out.write_fields(self.field_stem, index, strain, self.network, vals[:, :3], point, cell,
-                                        self._fields)
-        from fenics_fibers.io.fields import write_xdmf_fields
-
-        write_xdmf_fields(s, out.path / "fields", f"{self.field_stem}_{index:04d}", strain)
+    def _write_fields(self, out: ResultFolder, index: int, value: float) -> None:
+        self._fields = write_record_fields(out, self.system, self.network, self.field_stem, index, value, self._fields)
 
     def _write_meta(self, out: ResultFolder, status: str) -> None:
         meta = {

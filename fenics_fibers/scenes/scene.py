@@ -25,11 +25,11 @@ from fenics_fibers.errors import FibersError, InputError, SceneError
 from fenics_fibers.network.model import Network
 from fenics_fibers.problem import COMPONENTS, Constraint, NodalLoad
 from fenics_fibers.scenes.expressions import check_expressions, compile_expression, visited_loads
+from fenics_fibers.scenes.runner import save_failure, write_record_fields
 from fenics_fibers.scenes.schema import Checker, read_toml, solver_from_table
 from fenics_fibers.solver.options import option_types
 
-__all__ = ["Scene", "SupportSpec", "LoadSpec", "load_scene", "parse_scene", "parse_steps", "run_scene",
-           "save_failure"]
+__all__ = ["Scene", "SupportSpec", "LoadSpec", "load_scene", "parse_scene", "parse_steps", "run_scene"]
 
 _COMPONENT_SETS = {"all": list(COMPONENTS), "displacements": ["ux", "uy", "uz"], "rotations": ["rx", "ry", "rz"]}
 
@@ -349,15 +349,6 @@ def _apply_sections(network: Network, scene: Scene) -> tuple[Network, np.ndarray
     return net, E
 
 
-def save_failure(out, problem, meta: dict, exc: Exception) -> None:  # noqa: ANN001
-    """Keep the last converged state (``last_converged.npz``) and mark the run as failed."""
-    from fenics_fibers.solver.state import gather_state
-
-    out.save_npz("last_converged.npz", gather_state(problem))
-    out.write_json("meta.json", {**meta, "status": "failed", "error": str(exc),
-                                 "last_converged_load": problem.lam})
-
-
 def run_scene(scene: Scene, out_dir: str | os.PathLike, comm: Any = None) -> list[dict]:
     """Solve a scene through its load steps, writing results per step.
 
@@ -457,12 +448,7 @@ def run_scene(scene: Scene, out_dir: str | os.PathLike, comm: Any = None) -> lis
         out.write_csv("energies.csv", energy_rows)
         if scene.fields:
             nonlocal fields
-            point = {"rotation": system.total_rotation()} if system.has_rotations else {}
-            cell = {f"energy_{k}": v for k, v in system.element_energies().items()}
-            fields = out.write_fields("scene", index, t, net, vals[:, :3], point, cell, fields)
-            from fenics_fibers.io.fields import write_xdmf_fields
-
-            write_xdmf_fields(system, out.path / "fields", f"scene_{index:04d}", t)
+            fields = write_record_fields(out, system, net, "scene", index, t, fields)
 
     def _text(v: object) -> object:  # an expression's source, or the number
         return getattr(v, "text", v)

@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import time
 from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
@@ -326,15 +325,12 @@ class TensileTest(RecordedRun):
 
     def _record(self, strain: float, t_start: float, counts0: dict) -> dict:
         p, s, net = self.problem, self.system, self.network
-        neg = self.continuation.last_negative_eigenvalues
         force = self.axial_force()
         tan = Tangent(p)
         xdot, rates = tan.load_rate()
         tan.destroy()
         self.continuation.set_rate(xdot)  # tangent predictor for the next step
-        e = s.energies()
-        vals = s.nodal_values()
-        disp = vals[:, :3]
+        disp = s.nodal_values()[:, :3]
         vec = fiber_vectors(net, disp)
         lateral = {}
         for i, (lo, hi) in enumerate((("x0", "x1"), ("bottom", "top"), ("z0", "z1"))):
@@ -342,23 +338,15 @@ class TensileTest(RecordedRun):
             lateral[i] = ((disp[net.groups[hi], i].mean() - disp[net.groups[lo], i].mean()) / float(net.size[i])
                           if ok else float("nan"))
         lat = [lateral[i] for i in range(3) if i != self.axis]
-        c = self.continuation.counters
-        fn, mn = p.residual_norms(p.b)
         row = {
             "strain": strain, "stress_MPa": force / self.area, "force_uN": force,
             "modulus_MPa": rates[self.loaded][self.axis] / self.area, "modulus_fd_MPa": float("nan"),
-            "U_stretch": e["stretch"], "U_bend": e["bending"], "U_torsion": e["torsion"], "U_shear": e["shear"],
-            "U_total": e["total"], "Us_over_Ub": e["stretch"] / e["bending"] if e["bending"] > 0 else float("nan"),
-            "work_uN_um": self._work, "nop": nematic_order(vec, axis=self.axis),
+            "nop": nematic_order(vec, axis=self.axis),
             "lateral_strain_x": lateral[0], "lateral_strain_y": lateral[1], "lateral_strain_z": lateral[2],
             "poisson": -(lat[0] + lat[1]) / (2 * strain) if strain != 0 else float("nan"),
-            "max_rotation_rad": float(np.max(np.linalg.norm(s.total_rotation(), axis=1))) if s.has_rotations else 0.0,
-            "newton_iterations": c["newton_iterations"] - counts0["newton_iterations"],
-            "steps": c["steps"] - counts0["steps"], "fallbacks": c["fallbacks"] - counts0["fallbacks"],
-            "factorizations": c["factorizations"] - counts0["factorizations"] + 1,
-            "residual": max(fn, mn), "converged": True, "negative_eigenvalues": neg,
-            "wall_time_s": time.perf_counter() - t_start,
+            **self._state_columns(counts0),
         }
+        row["factorizations"] += 1  # the tangent of the modulus
         return row
 
     def _measure(self, strain: float, row: dict) -> None:

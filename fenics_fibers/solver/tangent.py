@@ -116,14 +116,7 @@ class Tangent:
             unit of load parameter), summed over the group's nodes.
         """
         p = self.problem
-        lam = p.lam
-        hh = h * max(1.0, abs(lam))
-        p.set_load(lam + hh)
-        g_plus, f_plus = p._g.copy(), p.external_force()
-        p.set_load(lam - hh)
-        g_minus, f_minus = p._g.copy(), p.external_force()
-        p.set_load(lam)
-        xdot, rdot_rows = self.response((g_plus - g_minus) / (2 * hh), (f_plus - f_minus) / (2 * hh))
+        xdot, rdot_rows = self.response(*p.load_rates(h))
         rates: dict[str, npt.NDArray[np.float64]] = {}
         for b in p._bcs:
             name = b.constraint.group
